@@ -1,0 +1,24 @@
+"""Batched MPE worlds (navigation, communication and their non-stationary variants), change-point
+schedules, a PettingZoo adapter and headless rendering."""
+
+from .core import CONVENTIONS, BatchedWorld, CounterRNG, PhysicsConfig
+from .scenarios import Communication, Navigation
+from .schedule import Phase, Schedule, paper_schedule
+from .vec_env import SCENARIO_NAMES, VecEnv, WorldState, make_vec_env, original_view
+
+__all__ = [
+    "CONVENTIONS",
+    "SCENARIO_NAMES",
+    "BatchedWorld",
+    "Communication",
+    "CounterRNG",
+    "Navigation",
+    "Phase",
+    "PhysicsConfig",
+    "Schedule",
+    "VecEnv",
+    "WorldState",
+    "make_vec_env",
+    "original_view",
+    "paper_schedule",
+]

@@ -1,0 +1,41 @@
+"""The paper's metrics as pure numpy functions over learning curves (no torch here).
+
+See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, convergence) and
+:mod:`macph.metrics.stages` for the non-stationary stage metrics (Tables 4-5, recovery time).
+"""
+
+from macph.metrics.curves import (
+    as_curve,
+    converged_episode,
+    converged_point,
+    eval_points,
+    final_mean,
+    point_end_episode,
+    run_average,
+    stability_std,
+)
+from macph.metrics.stages import (
+    StageMetrics,
+    performance_change_rate,
+    recovery_target,
+    recovery_time,
+    stage_bounds,
+    stage_metrics,
+)
+
+__all__ = [
+    "StageMetrics",
+    "as_curve",
+    "converged_episode",
+    "converged_point",
+    "eval_points",
+    "final_mean",
+    "performance_change_rate",
+    "point_end_episode",
+    "recovery_target",
+    "recovery_time",
+    "run_average",
+    "stability_std",
+    "stage_bounds",
+    "stage_metrics",
+]

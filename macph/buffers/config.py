@@ -1,0 +1,63 @@
+"""Replay configuration: which buffer, how big, and the PER / CERB constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+__all__ = ["ReplayConfig", "ReplayKind"]
+
+ReplayKind = Literal["uniform", "prioritised", "composite"]
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """How the learner replays experience. Read by ``make_buffer`` only.
+
+    Defaults are MADDPG's (uniform, 1e6) and the PER paper's / baselines' constants; the MACPH
+    presets switch ``kind`` to ``"composite"``.
+    """
+
+    kind: ReplayKind = "uniform"
+    """``uniform`` (MADDPG), ``prioritised`` (proportional PER over the whole buffer) or
+    ``composite`` (CERB: the ``recent`` newest transitions plus PER over the whole buffer)."""
+    capacity: int = 1_000_000
+    """Transitions kept per run (FIFO ring; the oldest is overwritten when full)."""
+    recent: int = 128
+    """|T|, the transition buffer of CERB: how many of the newest transitions every composite batch
+    contains. Composite only; must be smaller than ``capacity`` and than the batch size."""
+    alpha: float = 0.6
+    """Priority exponent: P(i) = p_i^alpha / sum_k p_k^alpha (0 gives uniform sampling)."""
+    beta0: float = 0.4
+    """Initial importance-sampling exponent. The caller anneals beta from here to 1 over training
+    (see ``beta_at``) and passes the current value to ``sample``."""
+    eps: float = 1e-6
+    """Added to |TD error| so no transition's priority is ever zero: p_i = |delta_i| + eps."""
+
+    def __post_init__(self) -> None:
+        kinds = get_args(ReplayKind)
+        if self.kind not in kinds:
+            raise ValueError(f"replay.kind must be one of {', '.join(kinds)}, got {self.kind!r}")
+        for name in ("capacity", "recent"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"replay.{name} must be an int, got {value!r}")
+            if value <= 0:
+                raise ValueError(f"replay.{name} must be > 0, got {value}")
+        if not self.alpha >= 0:  # also rejects NaN
+            raise ValueError(f"replay.alpha must be >= 0, got {self.alpha}")
+        if not 0 <= self.beta0 <= 1:
+            raise ValueError(f"replay.beta0 must be in [0, 1], got {self.beta0}")
+        if not self.eps > 0:
+            raise ValueError(f"replay.eps must be > 0, got {self.eps}")
+        if self.kind == "composite" and self.recent >= self.capacity:
+            raise ValueError(
+                f"replay.recent must be < replay.capacity for composite replay, "
+                f"got recent={self.recent}, capacity={self.capacity}"
+            )
+
+    def beta_at(self, progress: float) -> float:
+        """The linearly annealed IS exponent at training ``progress`` in [0, 1] (clipped):
+        ``beta0 + progress * (1 - beta0)``, baselines' ``LinearSchedule``."""
+        p = min(max(float(progress), 0.0), 1.0)
+        return self.beta0 + p * (1.0 - self.beta0)

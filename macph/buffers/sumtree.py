@@ -1,0 +1,226 @@
+"""Sum-trees vectorised over many independent trees (one per (run, agent) pair).
+
+Layout (the OpenAI baselines ``SegmentTree`` layout, with a leading tree axis): one float64 array
+``[T, 2 * L]`` where ``L`` is the capacity rounded up to a power of two. Index 0 of every row is
+unused, the root is index 1, node ``i`` has children ``2i`` and ``2i + 1``, and the leaf of slot
+``j`` is ``L + j``. Every operation works on all T trees at once; the only Python loops run over the
+``log2(L)`` tree levels, never over trees or batch elements.
+
+Invariant kept by every write: each internal node equals ``fl(left + right)`` of its *current*
+children. Writes recompute their ancestors from the children level by level (they never add
+deltas), so the tree is the same, bit for bit, whatever sequence of writes produced its leaves; a
+rebuild from the leaves (``set_leaves``) therefore reproduces it exactly.
+
+There is no separate min-tree: prioritised replay normalises its importance weights by the batch
+maximum (the paper's choice), so the minimum is never on a hot path, and a second ``[T, 2L]``
+float64 tree would cost 250 MB at R=5, N=3, capacity 1e6. ``min()`` scans the written leaves
+instead (O(T * written)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["SumTree"]
+
+
+class SumTree:
+    """``num_trees`` independent sum-trees over ``capacity`` slots each.
+
+    Args:
+        num_trees: T, the number of independent trees (runs x agents for replay).
+        capacity: slots per tree; rounded up to a power of two internally (``n_leaves``).
+    """
+
+    def __init__(self, num_trees: int, capacity: int) -> None:
+        if num_trees <= 0:
+            raise ValueError(f"num_trees must be > 0, got {num_trees}")
+        if capacity <= 0:
+            raise ValueError(f"capacity must be > 0, got {capacity}")
+        self.num_trees = int(num_trees)
+        self.capacity = int(capacity)
+        self.n_leaves = 1 << max(0, (self.capacity - 1).bit_length())
+        self.depth = self.n_leaves.bit_length() - 1  # levels below the root
+        self._width = 2 * self.n_leaves
+        # np.zeros maps fresh zero pages lazily: untouched parts of a huge tree cost no memory.
+        self._tree = np.zeros((self.num_trees, self._width), dtype=np.float64)
+        self._flat = self._tree.reshape(-1)  # a view: flat fancy indexing is faster than 2-D
+        self._row_base = np.arange(self.num_trees, dtype=np.int64)[:, None] * self._width
+        # One past the highest slot ever written, per tree: the "filled" leaves for min().
+        self._high_water = np.zeros(self.num_trees, dtype=np.int64)
+
+    # ------------------------------------------------------------------ reads
+    def total(self) -> np.ndarray:
+        """Sum of all leaves of every tree, ``[T]`` float64 (a copy)."""
+        return self._tree[:, 1].copy()
+
+    def min(self) -> np.ndarray:
+        """Minimum over the written leaves (slots below the high-water mark), ``[T]``.
+
+        ``+inf`` for a tree nothing was written to. Costs a scan of the written leaves.
+        """
+        m = int(self._high_water.max())
+        if m == 0:
+            return np.full(self.num_trees, np.inf)
+        leaves = self._tree[:, self.n_leaves : self.n_leaves + m]
+        written = np.arange(m)[None, :] < self._high_water[:, None]
+        return np.min(leaves, axis=1, where=written, initial=np.inf)
+
+    def get(self, slots: np.ndarray) -> np.ndarray:
+        """Leaf values at ``slots [T, K]`` -> ``[T, K]`` float64."""
+        slots = self._check_slots(slots)
+        return self._flat[self._row_base + self.n_leaves + slots]
+
+    def leaves(self, n: int | None = None) -> np.ndarray:
+        """A copy of the first ``n`` leaves of every tree (all ``capacity`` by default), ``[T, n]``."""
+        n = self.capacity if n is None else int(n)
+        return self._tree[:, self.n_leaves : self.n_leaves + n].copy()
+
+    # ------------------------------------------------------------------ writes
+    def update(self, slots: np.ndarray, values: np.ndarray) -> None:
+        """Set leaf ``slots[t, k]`` of tree t to ``values[t, k]`` and repair the ancestors.
+
+        Args:
+            slots: ``[T, K]`` integer slots in ``[0, capacity)``.
+            values: ``[T, K]`` finite, non-negative leaf values (broadcastable to ``slots``).
+
+        A slot repeated within a row takes the value of its *last* occurrence (as sequential
+        writes would). Ancestors are recomputed from their children, one level at a time.
+        """
+        slots = self._check_slots(slots)
+        values = np.broadcast_to(np.asarray(values, dtype=np.float64), slots.shape)
+        if slots.size == 0:
+            return
+        if not np.all(np.isfinite(values)) or np.any(values < 0):
+            raise ValueError("sum-tree values must be finite and >= 0")
+        flat = (self._row_base + self.n_leaves + slots).reshape(-1)
+        vals = values.reshape(-1)
+        # Sort by flat leaf index (stable, so equal indices keep their write order) and keep the
+        # last of each run: deterministic "last write wins", and ancestors come out sorted too,
+        # which lets every level below drop duplicates by comparing neighbours.
+        order = np.argsort(flat, kind="stable")
+        flat = flat[order]
+        vals = vals[order]
+        last = np.empty(flat.shape, dtype=bool)
+        last[:-1] = flat[1:] != flat[:-1]
+        last[-1] = True
+        flat = flat[last]
+        self._flat[flat] = vals[last]
+        self._high_water = np.maximum(self._high_water, slots.max(axis=1) + 1)
+
+        lo, hi = int(slots.min()), int(slots.max())
+        if (hi - lo + 1) <= 4 * flat.size:
+            # Few distinct paths packed in a narrow band (the common case for appends): recompute
+            # the band of every level with contiguous slices, cheaper than gathers.
+            self._rebuild_range(lo, hi)
+        else:
+            self._repair_paths(flat)
+
+    def set_leaves(self, leaves: np.ndarray) -> None:
+        """Replace the leaves by ``leaves [T, n]`` (slots ``>= n`` become 0) and rebuild every tree.
+
+        Gives exactly the tree that writing those leaves one by one would give (see the module
+        docstring's invariant); used to restore a tree from its saved leaves.
+        """
+        leaves = np.asarray(leaves, dtype=np.float64)
+        if leaves.ndim != 2 or leaves.shape[0] != self.num_trees or leaves.shape[1] > self.capacity:
+            raise ValueError(
+                f"leaves must be [num_trees={self.num_trees}, n <= {self.capacity}], got {leaves.shape}"
+            )
+        if not np.all(np.isfinite(leaves)) or np.any(leaves < 0):
+            raise ValueError("sum-tree values must be finite and >= 0")
+        n = leaves.shape[1]
+        self._tree[:] = 0.0
+        self._high_water[:] = n
+        if n == 0:
+            return
+        self._tree[:, self.n_leaves : self.n_leaves + n] = leaves
+        self._rebuild_range(0, n - 1)
+
+    # ------------------------------------------------------------------ search
+    def find_prefixsum(self, mass: np.ndarray) -> np.ndarray:
+        """For each ``mass[t, k]``, the first slot of tree t whose inclusive prefix sum exceeds it.
+
+        Args:
+            mass: ``[T, K]`` masses, normally in ``[0, total[t])``.
+
+        Returns:
+            ``[T, K]`` int64 slots. A mass ``>= total`` walks to the right edge (the caller clamps).
+        """
+        mass = np.array(mass, dtype=np.float64, copy=True)
+        if mass.ndim != 2 or mass.shape[0] != self.num_trees:
+            raise ValueError(f"mass must be [num_trees={self.num_trees}, K], got {mass.shape}")
+        node = np.ones(mass.shape, dtype=np.int64)
+        base = self._row_base
+        for _ in range(self.depth):
+            left = node * 2
+            left_sum = self._flat[base + left]
+            # baselines' rule: go left if the left subtree holds more than the mass, else skip it.
+            go_right = left_sum <= mass
+            mass -= np.where(go_right, left_sum, 0.0)
+            node = left + go_right
+        return node - self.n_leaves
+
+    def stratified_sample(
+        self, k: int, rng: np.random.Generator, n_filled: int | np.ndarray
+    ) -> np.ndarray:
+        """Draw ``k`` slots per tree with probability proportional to the leaves, stratified.
+
+        Tree t's total is split into k equal segments and one mass is drawn uniformly in each
+        (the PER paper / baselines scheme). Exactly ``T * k`` uniforms are drawn, whatever the
+        trees hold, so the draws a tree receives do not depend on any other tree's contents.
+
+        Args:
+            k: samples per tree.
+            rng: the numpy generator to draw from.
+            n_filled: filled slots per tree (int or ``[T]``); results are clamped below it, which
+                only matters when rounding pushes a mass past the last non-zero leaf.
+
+        Returns:
+            ``[T, k]`` int64 slots, ascending within each row.
+        """
+        if k <= 0:
+            raise ValueError(f"k must be > 0, got {k}")
+        n_filled = np.broadcast_to(np.asarray(n_filled, dtype=np.int64), (self.num_trees,))
+        if np.any(n_filled <= 0):
+            raise ValueError("cannot sample from an empty tree (n_filled must be >= 1)")
+        u = rng.random((self.num_trees, k))
+        segment = self._tree[:, 1] / k
+        mass = (np.arange(k)[None, :] + u) * segment[:, None]
+        slots = self.find_prefixsum(mass)
+        return np.minimum(slots, (n_filled - 1)[:, None])
+
+    # ------------------------------------------------------------------ internals
+    def _check_slots(self, slots: np.ndarray) -> np.ndarray:
+        slots = np.asarray(slots)
+        if slots.ndim != 2 or slots.shape[0] != self.num_trees:
+            raise ValueError(f"slots must be [num_trees={self.num_trees}, K], got {slots.shape}")
+        if slots.dtype.kind not in "iu":
+            raise ValueError(f"slots must be integers, got dtype {slots.dtype}")
+        if slots.size and (slots.min() < 0 or slots.max() >= self.capacity):
+            raise ValueError(f"slots must lie in [0, {self.capacity}), got [{slots.min()}, {slots.max()}]")
+        return slots.astype(np.int64, copy=False)
+
+    def _rebuild_range(self, lo: int, hi: int) -> None:
+        """Recompute, in every tree, all ancestors of the leaves of slots ``lo..hi`` (inclusive)."""
+        a, b = self.n_leaves + lo, self.n_leaves + hi
+        t = self._tree
+        while a > 1:
+            a, b = a >> 1, b >> 1
+            t[:, a : b + 1] = t[:, 2 * a : 2 * b + 2 : 2] + t[:, 2 * a + 1 : 2 * b + 2 : 2]
+
+    def _repair_paths(self, flat_leaves: np.ndarray) -> None:
+        """Recompute the ancestors of the given sorted, unique flat leaf indices, level by level."""
+        width = self._width
+        node = flat_leaves % width
+        base = flat_leaves - node
+        for _ in range(self.depth):
+            node = node >> 1
+            # Ancestors of sorted leaves stay sorted (within a row and across rows): neighbours
+            # compare equal exactly when two paths merge, so drop those before writing.
+            keep = np.empty(node.shape, dtype=bool)
+            keep[0] = True
+            keep[1:] = (node[1:] != node[:-1]) | (base[1:] != base[:-1])
+            node, base = node[keep], base[keep]
+            left = base + 2 * node
+            self._flat[base + node] = self._flat[left] + self._flat[left + 1]

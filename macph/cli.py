@@ -1,0 +1,227 @@
+"""The ``macph`` command: train, eval, render, report, reproduce, demo.
+
+Every user error (unknown preset, scenario or key, bad value, unusable run directory, damaged
+checkpoint) is one line on stderr starting with ``error:`` and exit status 2; nothing already
+written is touched.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    pretty_exceptions_enable=False,
+    help="Cooperative multi-agent RL in non-stationary worlds with unknown change points (MACPH).",
+)
+
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError)
+
+
+def _fail(msg: str) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(2)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from macph.training.checkpoint import CheckpointError
+    from macph.training.loop import RunDirError
+
+    return (*USER_ERRORS, CheckpointError, RunDirError)
+
+
+def _config_help() -> str:
+    """Every config field with its default, for ``macph train --help``."""
+    from macph.configs import field_docs
+    from macph.training.config import TrainConfig
+
+    rows = field_docs(TrainConfig)
+    lines = ["Config fields (set with --set KEY=VALUE or a YAML file; learner.* defaults shown for the macph preset):", ""]
+    for name, default, doc in rows:
+        lines.append(f"  {name} = {default}")
+        if doc:
+            lines.append(f"      {doc}")
+    return "\n".join(lines)
+
+
+def _parse_sets(items: list[str]) -> dict[str, object]:
+    from macph.configs import parse_value
+
+    out: dict[str, object] = {}
+    for item in items:
+        if "=" not in item:
+            _fail(f"--set expects KEY=VALUE, got {item!r}")
+        key, _, text = item.partition("=")
+        out[key.strip()] = parse_value(text.strip())
+    return out
+
+
+TRAIN_HELP = "Train R runs of a preset in lockstep; writes a run directory (config, returns, evals, TensorBoard, checkpoints, plot)."
+
+
+@app.command(help=TRAIN_HELP, epilog="Run `macph fields` to list every config field with its default and meaning.")
+def train(
+    preset: Optional[str] = typer.Option(None, help="ddpg | maddpg | matd3 | mac | map | mah | macph | macph-td3 [default: macph]"),
+    scenario: Optional[str] = typer.Option(None, help="navigation | communication | navigation-ns | communication-ns [default: navigation]"),
+    runs: Optional[int] = typer.Option(None, help="Independent runs trained as one batch [default: 1]."),
+    episodes: Optional[int] = typer.Option(None, help="Training episodes per run [default: 60000]."),
+    seed: Optional[int] = typer.Option(None, help="Base seed [default: 0]."),
+    config: Optional[Path] = typer.Option(None, help="YAML file of config fields (nested or dotted keys)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a config field: KEY=VALUE (dotted keys, e.g. learner.lr=0.005). Repeatable."),
+    out: Optional[Path] = typer.Option(None, help="Run directory [default: runs/<preset>-<scenario>]."),
+    resume: Optional[Path] = typer.Option(None, help="Continue the run in this directory from its checkpoint (--episodes may extend it)."),
+    overwrite: bool = typer.Option(False, help="Replace a different run already in --out."),
+    progress: bool = typer.Option(True, help="Show a progress bar."),
+) -> None:
+    try:
+        from macph.training import run_training
+
+        status, out_dir = run_training(
+            preset=preset, scenario=scenario, runs=runs, episodes=episodes, seed=seed,
+            config_file=config, overrides=_parse_sets(set_), out=out, resume=resume,
+            overwrite=overwrite, progress=progress,
+        )
+    except _user_errors() as exc:
+        _fail(str(exc))
+    typer.echo(f"{status}: {out_dir}")
+    summary = out_dir / "summary.md"
+    if status == "done" and summary.exists():
+        typer.echo(summary.read_text())
+    if status == "interrupted":
+        raise typer.Exit(130)
+
+
+@app.command(help="List every config field with its default and meaning.")
+def fields() -> None:
+    typer.echo(_config_help())
+
+
+@app.command(help="List the algorithm presets and their switches.")
+def presets() -> None:
+    from macph.learner import PRESETS
+
+    for name, switches in PRESETS.items():
+        desc = ", ".join(f"{k}={v}" for k, v in switches.items()) or "(defaults)"
+        typer.echo(f"{name:10s} {desc}")
+
+
+@app.command(name="eval", help="Greedy episodes (no exploration noise) of a run's checkpoint, in a chosen phase.")
+def eval_(
+    run: Path = typer.Argument(..., help="Run directory."),
+    episodes: int = typer.Option(100, help="Greedy episodes per run."),
+    phase: Optional[int] = typer.Option(None, help="Phase index of the schedule (0 = before the first change) [default: the phase at the checkpoint]."),
+) -> None:
+    try:
+        from macph.training import evaluate_run
+
+        if episodes <= 0:
+            raise ValueError(f"--episodes must be > 0, got {episodes}")
+        result = evaluate_run(run, episodes=episodes, phase=phase)
+    except _user_errors() as exc:
+        _fail(str(exc))
+    typer.echo(f"greedy team return over {episodes} episodes, phase {result['phase']} (episode {result['checkpoint_episode']} checkpoint):")
+    for r, v in enumerate(result["per_run"]):
+        typer.echo(f"  run {r}: {v:.3f}")
+    typer.echo(f"  mean: {result['mean']:.3f}  std across runs: {result['std']:.3f}")
+
+
+@app.command(help="Write a GIF of a greedy episode of a run's checkpoint (one per phase for -ns scenarios).")
+def render(
+    run: Path = typer.Argument(..., help="Run directory."),
+    out: Optional[Path] = typer.Option(None, help="Output folder [default: the run directory]."),
+    seed: int = typer.Option(0, help="Seed of the rendered episode."),
+    run_index: int = typer.Option(0, "--run-index", help="Which run of the batch to show."),
+) -> None:
+    try:
+        from macph.training import render_run
+
+        paths = render_run(run, out or run, seed=seed, run_index=run_index)
+    except _user_errors() as exc:
+        _fail(str(exc))
+    for p in paths:
+        typer.echo(str(p))
+
+
+@app.command(help="Run directories -> the paper's tables (Markdown, beside the paper's numbers) and figures.")
+def report(
+    runs: List[Path] = typer.Argument(..., help="Run directories (or folders that contain run directories)."),
+    out: Path = typer.Option(Path("report"), help="Output folder."),
+) -> None:
+    try:
+        from macph.experiments.report import write_report
+        from macph.experiments.runner import find_run_dirs
+
+        dirs = find_run_dirs(runs)
+        if not dirs:
+            raise ValueError(f"no run directories found under {', '.join(map(str, runs))}")
+        files = write_report(dirs, out)
+    except _user_errors() as exc:
+        _fail(str(exc))
+    for f in files:
+        typer.echo(str(f))
+
+
+@app.command(help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped.")
+def reproduce(
+    target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | all"),
+    scale: float = typer.Option(1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."),
+    out: Path = typer.Option(Path("results"), help="Folder for the run directories and the report."),
+    runs: int = typer.Option(5, help="Runs per configuration (the paper: 5)."),
+    jobs: int = typer.Option(1, help="Configurations trained at once in a local process pool."),
+    ray: bool = typer.Option(False, "--ray", help="Dispatch configurations as Ray tasks (needs `pip install macph[ray]`)."),
+    progress: bool = typer.Option(True, help="Show progress bars."),
+) -> None:
+    try:
+        from macph.experiments.runner import reproduce as run_reproduce
+
+        files = run_reproduce(target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress)
+    except _user_errors() as exc:
+        _fail(str(exc))
+    for f in files:
+        typer.echo(str(f))
+
+
+@app.command(help="The small default job: MACPH on non-stationary navigation, 2 runs, change points scaled down; then a plot, a summary and GIFs.")
+def demo(
+    out: Path = typer.Option(Path("runs/demo"), help="Run directory."),
+    episodes: int = typer.Option(4000, help="Episodes per run."),
+    progress: bool = typer.Option(True, help="Show a progress bar."),
+) -> None:
+    try:
+        from macph.training import run_training, render_run
+
+        cps = [episodes // 2, (3 * episodes) // 4]
+        status, out_dir = run_training(
+            preset="macph", scenario="navigation-ns", runs=2, episodes=episodes, seed=0, config_file=None,
+            overrides={"change_points": cps, "eval_every": 100, "checkpoint_every": 500},
+            out=out, resume=out if (out / "checkpoint.pt").exists() else None,
+            overwrite=False, progress=progress,
+        )
+        if status == "done":
+            for p in render_run(out_dir, out_dir, seed=0, run_index=0):
+                typer.echo(f"wrote {p}")
+    except _user_errors() as exc:
+        _fail(str(exc))
+    typer.echo(f"{status}: {out_dir}")
+    summary = out_dir / "summary.md"
+    if summary.exists():
+        typer.echo(summary.read_text())
+
+
+def main() -> None:
+    """Console entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,264 @@
+"""Change-point schedules: which hidden world parameters (a *phase*) hold in which episode.
+
+A schedule is plain data. The world asks it for the phase of an episode index at every reset
+(an episode boundary) and configures all of its worlds with that phase; nothing changes inside
+an episode. Agents are never told the phase or the change points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["Phase", "Schedule", "paper_schedule", "OBSTACLE_AREA"]
+
+OBSTACLE_AREA = 0.9
+"""Obstacle centres are drawn uniformly inside ``[-OBSTACLE_AREA, OBSTACLE_AREA]^2`` (as MPE's simple_tag)."""
+
+
+def _bad(field_name: str, value: Any, why: str) -> ValueError:
+    return ValueError(f"{field_name} {why}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Phase:
+    """Hidden parameters of the world between two change points."""
+
+    n_obstacles: int = 0
+    """Number of round, immovable, colliding obstacles present in this phase (>= 0)."""
+    radius: float = 0.2
+    """Obstacle radius (> 0); MPE's simple_tag obstacles are 0.2."""
+    positions: tuple[tuple[float, float], ...] | None = None
+    """Obstacle centres, one ``(x, y)`` per obstacle; ``None`` draws them once from the schedule's seed
+    (inside ``[-0.9, 0.9]^2``, not overlapping each other)."""
+    visible: bool = False
+    """Whether agents observe the obstacles (relative position per obstacle slot). Hidden by default:
+    agents must infer the change from experience."""
+    contact_penalty: float = 1.0
+    """Cost subtracted from an agent's reward r_i for each step it touches an obstacle (>= 0)."""
+    obstacles_push_all: bool = True
+    """True: obstacles push every agent (also communication agents, which pass through each other).
+    False: they push only agents that collide with each other (navigation); the penalty still counts."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_obstacles, bool) or not isinstance(self.n_obstacles, (int, np.integer)):
+            raise _bad("Phase.n_obstacles", self.n_obstacles, "must be an int")
+        if self.n_obstacles < 0:
+            raise _bad("Phase.n_obstacles", self.n_obstacles, "must be >= 0")
+        if not (isinstance(self.radius, (int, float)) and math.isfinite(self.radius) and self.radius > 0):
+            raise _bad("Phase.radius", self.radius, "must be a finite number > 0")
+        if not (
+            isinstance(self.contact_penalty, (int, float))
+            and math.isfinite(self.contact_penalty)
+            and self.contact_penalty >= 0
+        ):
+            raise _bad("Phase.contact_penalty", self.contact_penalty, "must be a finite number >= 0")
+        if self.positions is not None:
+            try:
+                arr = np.asarray(self.positions, dtype=np.float64).reshape(-1, 2)
+            except (TypeError, ValueError):
+                raise _bad("Phase.positions", self.positions, "must be a sequence of (x, y) pairs") from None
+            if arr.shape[0] != self.n_obstacles or np.asarray(self.positions).size != 2 * self.n_obstacles:
+                raise _bad(
+                    "Phase.positions", self.positions, f"must hold exactly n_obstacles={self.n_obstacles} (x, y) pairs"
+                )
+            if not np.all(np.isfinite(arr)):
+                raise _bad("Phase.positions", self.positions, "must be finite")
+            # Normalise to a hashable tuple of float pairs so that the phase stays frozen plain data.
+            object.__setattr__(self, "positions", tuple((float(x), float(y)) for x, y in arr))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data view (JSON/YAML friendly)."""
+        return {
+            "n_obstacles": int(self.n_obstacles),
+            "radius": float(self.radius),
+            "positions": None if self.positions is None else [list(p) for p in self.positions],
+            "visible": bool(self.visible),
+            "contact_penalty": float(self.contact_penalty),
+            "obstacles_push_all": bool(self.obstacles_push_all),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Phase":
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
+        known = {f for f in cls.__dataclass_fields__}
+        extra = set(d) - known
+        if extra:
+            raise _bad("Phase", sorted(extra), f"has unknown keys (valid: {sorted(known)})")
+        d = dict(d)
+        if d.get("positions") is not None:
+            d["positions"] = tuple(tuple(p) for p in d["positions"])
+        return cls(**d)
+
+
+def _default_phases() -> tuple[Phase, ...]:
+    return (Phase(),)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Piecewise-constant phases over episode indices.
+
+    Phase ``k`` holds for episodes ``change_points[k-1] <= e < change_points[k]`` (with
+    ``change_points[-1] = 0`` and ``change_points[K] = inf``).
+    """
+
+    change_points: tuple[int, ...] = ()
+    """Episode indices at which a new phase starts; strictly increasing positive ints."""
+    phases: tuple[Phase, ...] = field(default_factory=_default_phases)
+    """The phases, ``len(change_points) + 1`` of them."""
+    seed: int = 0
+    """Seed from which obstacle positions not given explicitly are drawn (once per phase)."""
+
+    def __post_init__(self) -> None:
+        cps = tuple(self.change_points)
+        for c in cps:
+            if isinstance(c, bool) or not isinstance(c, (int, np.integer)):
+                raise _bad("Schedule.change_points", self.change_points, "must hold ints")
+        if any(c <= 0 for c in cps):
+            raise _bad("Schedule.change_points", self.change_points, "must be positive")
+        if any(b <= a for a, b in zip(cps, cps[1:])):
+            raise _bad("Schedule.change_points", self.change_points, "must be strictly increasing")
+        phases = tuple(self.phases)
+        if not all(isinstance(p, Phase) for p in phases):
+            raise _bad("Schedule.phases", self.phases, "must hold Phase objects")
+        if len(phases) != len(cps) + 1:
+            raise _bad(
+                "Schedule.phases",
+                f"{len(phases)} phases",
+                f"must have len(change_points) + 1 = {len(cps) + 1} entries",
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise _bad("Schedule.seed", self.seed, "must be an int >= 0")
+        object.__setattr__(self, "change_points", tuple(int(c) for c in cps))
+        object.__setattr__(self, "phases", phases)
+        object.__setattr__(self, "_cp_array", np.asarray(cps, dtype=np.int64))
+        object.__setattr__(self, "_positions_cache", {})
+
+    # -- queries ---------------------------------------------------------------------------------
+    def phase_at(self, episode: int) -> int:
+        """Index of the phase that holds in ``episode`` (0-based episode index >= 0)."""
+        if episode < 0:
+            raise _bad("episode", episode, "must be >= 0")
+        return int(np.searchsorted(self._cp_array, episode, side="right"))
+
+    def phase(self, episode: int) -> Phase:
+        """The :class:`Phase` that holds in ``episode``."""
+        return self.phases[self.phase_at(episode)]
+
+    def first_episode(self, phase_index: int) -> int:
+        """First episode index of phase ``phase_index``."""
+        if not 0 <= phase_index < len(self.phases):
+            raise _bad("phase_index", phase_index, f"must be in [0, {len(self.phases) - 1}]")
+        return 0 if phase_index == 0 else self.change_points[phase_index - 1]
+
+    @property
+    def max_obstacles(self) -> int:
+        """Largest obstacle count over the phases (the number of obstacle slots a world keeps)."""
+        return max(p.n_obstacles for p in self.phases)
+
+    @property
+    def any_visible(self) -> bool:
+        """Whether some phase shows obstacles in observations (then obs carry ``max_obstacles`` slots)."""
+        return any(p.visible and p.n_obstacles > 0 for p in self.phases)
+
+    def obstacle_positions(self, phase_index: int) -> np.ndarray:
+        """Obstacle centres of a phase, float64 ``[n_obstacles, 2]``.
+
+        Explicit ``Phase.positions`` are returned as given; otherwise they are drawn once from
+        ``(seed, phase_index)`` uniformly in ``[-0.9, 0.9]^2`` with rejection of overlaps
+        (centre distance < 2 * radius), so the layout is the same for every world and every reset.
+        """
+        ph = self.phases[phase_index]
+        if ph.positions is not None:
+            return np.asarray(ph.positions, dtype=np.float64).reshape(-1, 2)
+        cache: dict[int, np.ndarray] = self._positions_cache  # type: ignore[attr-defined]
+        if phase_index not in cache:
+            rng = np.random.default_rng([int(self.seed), int(phase_index)])
+            pts: list[np.ndarray] = []
+            tries = 0
+            while len(pts) < ph.n_obstacles:
+                p = rng.uniform(-OBSTACLE_AREA, OBSTACLE_AREA, 2)
+                tries += 1
+                if all(np.hypot(*(p - q)) >= 2 * ph.radius for q in pts):
+                    pts.append(p)
+                elif tries > 10_000:
+                    raise _bad("Phase.n_obstacles", ph.n_obstacles, f"too many to place with radius {ph.radius}")
+            cache[phase_index] = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        return cache[phase_index].copy()
+
+    # -- construction ------------------------------------------------------------------------------
+    @classmethod
+    def stationary(cls, phase: Phase | None = None, seed: int = 0) -> "Schedule":
+        """A schedule with one phase forever (the standard scenarios)."""
+        return cls((), (phase or Phase(),), seed)
+
+    @classmethod
+    def random(
+        cls,
+        hazard: float,
+        n_episodes: int,
+        seed: int,
+        phases: Sequence[Phase] = (Phase(0), Phase(2)),
+    ) -> "Schedule":
+        """Random change points: every episode ``1 <= e < n_episodes`` starts a new phase with
+        probability ``hazard`` (independently), reproducible from ``seed``.
+
+        The phases cycle through ``phases`` (default: no obstacles, then two hidden obstacles).
+        """
+        if not (isinstance(hazard, (int, float)) and 0 <= hazard <= 1):
+            raise _bad("hazard", hazard, "must be a probability in [0, 1]")
+        if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
+            raise _bad("n_episodes", n_episodes, "must be an int >= 1")
+        phases = tuple(phases)
+        if not phases:
+            raise _bad("phases", phases, "must not be empty")
+        rng = np.random.default_rng(int(seed))
+        draws = rng.random(max(int(n_episodes) - 1, 0)) < hazard
+        cps = tuple(int(e) for e in np.flatnonzero(draws) + 1)
+        return cls(cps, tuple(phases[k % len(phases)] for k in range(len(cps) + 1)), int(seed))
+
+    def scaled(self, f: float) -> "Schedule":
+        """The same schedule with change points scaled by ``f`` (rounded, >= 1, kept strictly increasing)."""
+        if not (isinstance(f, (int, float)) and f > 0 and math.isfinite(f)):
+            raise _bad("f", f, "must be a finite number > 0")
+        out: list[int] = []
+        for c in self.change_points:
+            v = max(int(round(c * f)), 1, (out[-1] + 1) if out else 1)
+            out.append(v)
+        return replace(self, change_points=tuple(out))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data view (JSON/YAML friendly)."""
+        return {
+            "change_points": list(self.change_points),
+            "phases": [p.to_dict() for p in self.phases],
+            "seed": int(self.seed),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Schedule":
+        """Inverse of :meth:`to_dict`."""
+        extra = set(d) - {"change_points", "phases", "seed"}
+        if extra:
+            raise _bad("Schedule", sorted(extra), "has unknown keys (valid: change_points, phases, seed)")
+        return cls(
+            tuple(d.get("change_points", ())),
+            tuple(Phase.from_dict(p) for p in d.get("phases", [Phase().to_dict()])),
+            int(d.get("seed", 0)),
+        )
+
+
+PAPER_CHANGE_POINTS = {"navigation-ns": (40_000, 60_000), "communication-ns": (20_000, 30_000)}
+"""The paper's change points: two hidden obstacles appear at the first and vanish at the second."""
+
+
+def paper_schedule(scenario: str, seed: int = 0) -> Schedule:
+    """The paper's non-stationary schedule for ``navigation-ns`` or ``communication-ns``:
+    phases (no obstacles, two hidden obstacles of radius 0.2 costing 1 per step of contact, no obstacles)."""
+    if scenario not in PAPER_CHANGE_POINTS:
+        raise _bad("scenario", scenario, f"has no paper schedule (valid: {sorted(PAPER_CHANGE_POINTS)})")
+    return Schedule(PAPER_CHANGE_POINTS[scenario], (Phase(0), Phase(2), Phase(0)), seed)

@@ -1,0 +1,299 @@
+"""The run record: what a training run leaves on disk, and how reports read it back.
+
+A run directory (one configuration trained for R runs in lockstep) holds:
+
+``config.yaml``
+    The resolved configuration, a YAML mapping. Keys read by :mod:`macph.experiments.report`:
+
+    ============== ======================================================================
+    key            meaning
+    ============== ======================================================================
+    preset         str, required: learner preset, e.g. ``"macph"``, ``"maddpg"``
+    scenario       str, required: ``navigation``, ``communication``, ``navigation-ns``, ...
+    runs           int, required: R, the number of independent runs (rows of returns.npy)
+    episodes       int, required: planned episodes per run
+    change_points  list[int], optional, default ``[]``: episodes at which the world changes
+    eval_every     int, optional, default 500: cadence of the main learning curve
+    fine_every     int, optional, default 100: cadence of the zoomed curve / NS convergence
+    window         int, optional: window size M; default: the paper's for the context
+                   (40 navigation, 20 communication, 10 for the sensitivity figures)
+    seeds          list[int], optional: one seed per run (``len == runs`` when present)
+    experiment     str, optional: the protocol that produced it (``table2`` ... ``figure5``)
+    learner        mapping, optional: the resolved learner config; the report reads the
+                   sweep keys ``learner.replay.recent`` (|T|), ``learner.apsn.sigma0`` (σ_0)
+                   and ``learner.apsn.sigma_des`` (σ_des)
+    ============== ======================================================================
+
+    Other keys are kept and ignored.
+
+``returns.npy``
+    float32 ``[R, episodes_done]``: the team return (Σ_t Σ_i r_i,t over the episode) of every
+    finished training episode, per run, in episode order. ``episodes_done <= episodes``; a shorter
+    array is a run in progress. Rewritten whole and atomically (temp file + ``os.replace``), so a
+    reader never sees a half-written file.
+
+``meta.json`` (optional)
+    Free-form JSON object (versions, wall time, host, ...). Not interpreted by the report.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "CONFIG_FILE",
+    "RETURNS_FILE",
+    "META_FILE",
+    "DEFAULT_EVAL_EVERY",
+    "DEFAULT_FINE_EVERY",
+    "RunRecord",
+    "write_record",
+    "write_returns",
+    "load_record",
+    "find_records",
+]
+
+CONFIG_FILE = "config.yaml"
+RETURNS_FILE = "returns.npy"
+META_FILE = "meta.json"
+DEFAULT_EVAL_EVERY = 500
+DEFAULT_FINE_EVERY = 100
+_REQUIRED = ("preset", "scenario", "runs", "episodes")
+
+
+@dataclass(frozen=True, eq=False)
+class RunRecord:
+    """One run directory, read back. ``returns`` is read-only; ``config``/``meta`` are read-only views."""
+
+    path: Path
+    """The run directory."""
+    config: Mapping[str, Any]
+    """The resolved config (``config.yaml``)."""
+    returns: np.ndarray
+    """float32 ``[runs, episodes_done]`` team return per run per episode."""
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    """``meta.json`` contents, empty when absent."""
+
+    @property
+    def preset(self) -> str:
+        return str(self.config["preset"])
+
+    @property
+    def scenario(self) -> str:
+        return str(self.config["scenario"])
+
+    @property
+    def runs(self) -> int:
+        return int(self.config["runs"])
+
+    @property
+    def episodes(self) -> int:
+        """Planned episodes per run."""
+        return int(self.config["episodes"])
+
+    @property
+    def episodes_done(self) -> int:
+        """Episodes actually recorded (``returns.shape[1]``)."""
+        return int(self.returns.shape[1])
+
+    @property
+    def complete(self) -> bool:
+        return self.episodes_done >= self.episodes
+
+    @property
+    def change_points(self) -> tuple[int, ...]:
+        return tuple(int(c) for c in self.config.get("change_points") or ())
+
+    @property
+    def eval_every(self) -> int:
+        return int(self.config.get("eval_every", DEFAULT_EVAL_EVERY))
+
+    @property
+    def fine_every(self) -> int:
+        return int(self.config.get("fine_every", DEFAULT_FINE_EVERY))
+
+    @property
+    def window(self) -> int | None:
+        """Window size M if the config fixes one, else None (the report picks the paper's)."""
+        w = self.config.get("window")
+        return None if w is None else int(w)
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return tuple(int(s) for s in self.config.get("seeds") or ())
+
+    def get(self, dotted_key: str, default: Any = None) -> Any:
+        """Nested config lookup, e.g. ``record.get("learner.replay.recent")``."""
+        node: Any = self.config
+        for part in dotted_key.split("."):
+            if not isinstance(node, Mapping) or part not in node:
+                return default
+            node = node[part]
+        return node
+
+
+def _plain(value: Any) -> Any:
+    """Config value -> YAML-safe plain Python (numpy scalars, tuples, paths, dataclass-like dicts)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _atomic_write(path: Path, write: Any, mode: str) -> None:
+    # Temp file in the same directory so os.replace is an atomic rename on one filesystem.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _check_returns(returns: np.ndarray, runs: int, episodes: int, where: Path) -> np.ndarray:
+    arr = np.asarray(returns)
+    if arr.ndim != 2:
+        raise ValueError(f"{where}: returns must be [runs, episodes_done], got shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"{where}: returns must be real numbers, got dtype {arr.dtype}")
+    if arr.shape[0] != runs:
+        raise ValueError(f"{where}: returns has {arr.shape[0]} rows but config says runs={runs}")
+    if arr.shape[1] > episodes:
+        raise ValueError(
+            f"{where}: returns has {arr.shape[1]} episodes but config says episodes={episodes}"
+        )
+    return arr.astype(np.float32, copy=False)
+
+
+def _check_config(config: Any, where: Path) -> dict[str, Any]:
+    if not isinstance(config, Mapping):
+        raise ValueError(f"{where}: config must be a mapping, got {type(config).__name__}")
+    missing = [k for k in _REQUIRED if k not in config]
+    if missing:
+        raise ValueError(f"{where}: config lacks required key(s) {', '.join(missing)}")
+    try:
+        runs, episodes = int(config["runs"]), int(config["episodes"])
+        cps = [int(c) for c in config.get("change_points") or ()]
+        every = int(config.get("eval_every", DEFAULT_EVAL_EVERY))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: bad numeric config value ({exc})") from None
+    if runs < 1 or episodes < 1 or every < 1:
+        raise ValueError(f"{where}: runs, episodes and eval_every must be >= 1")
+    if any(b <= a for a, b in zip([0, *cps], [*cps, episodes])):
+        raise ValueError(f"{where}: change_points {cps} must increase strictly inside (0, {episodes})")
+    seeds = config.get("seeds")
+    if seeds is not None and len(seeds) != runs:
+        raise ValueError(f"{where}: {len(seeds)} seeds for runs={runs}")
+    return dict(config)
+
+
+def write_returns(run_dir: str | os.PathLike[str], returns: np.ndarray) -> Path:
+    """Atomically (re)write ``returns.npy`` alone (the periodic update during training).
+
+    No validation against the config: use :func:`write_record` once first.
+    """
+    path = Path(run_dir) / RETURNS_FILE
+    arr = np.ascontiguousarray(returns, dtype=np.float32)
+    _atomic_write(path, lambda fh: np.save(fh, arr, allow_pickle=False), "wb")
+    return path
+
+
+def write_record(
+    run_dir: str | os.PathLike[str],
+    config: Mapping[str, Any],
+    returns: np.ndarray,
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a run record: ``config.yaml``, ``returns.npy`` and (if given) ``meta.json``.
+
+    Each file is written atomically. The directory is created if needed.
+
+    Args:
+        run_dir: the run directory.
+        config: the resolved config (see the module docstring for the keys); numpy scalars, tuples
+            and paths are converted to plain YAML.
+        returns: ``[runs, episodes_done]`` team returns (stored as float32).
+        meta: optional JSON-serialisable mapping.
+
+    Returns:
+        The run directory.
+
+    Raises:
+        ValueError: if the config lacks a required key or does not match the returns' shape.
+    """
+    root = Path(run_dir)
+    cfg = _check_config(_plain(config), root)
+    arr = _check_returns(returns, int(cfg["runs"]), int(cfg["episodes"]), root)
+    root.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump(cfg, sort_keys=False)
+    _atomic_write(root / CONFIG_FILE, lambda fh: fh.write(text), "w")
+    write_returns(root, arr)
+    if meta is not None:
+        blob = json.dumps(_plain(meta), indent=2, sort_keys=True)
+        _atomic_write(root / META_FILE, lambda fh: fh.write(blob), "w")
+    return root
+
+
+def load_record(run_dir: str | os.PathLike[str]) -> RunRecord:
+    """Read a run directory back.
+
+    Raises:
+        ValueError: naming the path, if the directory does not exist or holds no run (no
+            ``config.yaml`` / ``returns.npy``), or a file is corrupt or inconsistent with the config.
+    """
+    root = Path(run_dir)
+    if not root.is_dir():
+        raise ValueError(f"{root}: not a directory")
+    cfg_path, ret_path, meta_path = root / CONFIG_FILE, root / RETURNS_FILE, root / META_FILE
+    if not cfg_path.is_file():
+        raise ValueError(f"{root}: holds no run record ({CONFIG_FILE} missing)")
+    try:
+        raw = yaml.safe_load(cfg_path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{cfg_path}: corrupt YAML ({exc})") from None
+    cfg = _check_config(raw, cfg_path)
+    if not ret_path.is_file():
+        raise ValueError(f"{root}: holds no returns ({RETURNS_FILE} missing)")
+    try:
+        arr = np.load(ret_path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise ValueError(f"{ret_path}: corrupt or unreadable ({exc})") from None
+    if not isinstance(arr, np.ndarray):
+        raise ValueError(f"{ret_path}: not a single .npy array")
+    arr = _check_returns(arr, int(cfg["runs"]), int(cfg["episodes"]), ret_path)
+    arr.setflags(write=False)
+    meta: Mapping[str, Any] = {}
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{meta_path}: corrupt JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise ValueError(f"{meta_path}: must hold a JSON object")
+    return RunRecord(path=root, config=MappingProxyType(cfg), returns=arr, meta=MappingProxyType(meta))
+
+
+def find_records(root: str | os.PathLike[str]) -> list[Path]:
+    """All run directories (holding ``config.yaml`` and ``returns.npy``) at or below ``root``, sorted."""
+    base = Path(root)
+    return sorted(p.parent for p in base.rglob(CONFIG_FILE) if (p.parent / RETURNS_FILE).is_file())

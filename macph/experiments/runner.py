@@ -1,0 +1,170 @@
+"""Executes protocols: each job is one batched training, skipped when done, resumed when interrupted.
+
+Locally jobs run one after another in this process (each job already batches its runs) or in a
+process pool (``jobs > 1``); on a cluster the same job function is dispatched as Ray tasks.
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+from macph.experiments.protocols import PROTOCOLS, Job, Protocol, get_protocol
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """A job resolved at a scale: everything a worker needs (plain data, picklable)."""
+
+    run_dir: str
+    """Where the job's run directory lives."""
+    preset: str
+    """Learner preset."""
+    scenario: str
+    """Scenario."""
+    overrides: dict
+    """Dotted config overrides, scale already applied."""
+    progress: bool = False
+    """Show a progress bar."""
+
+
+def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed: int = 0) -> dict:
+    """Config overrides for ``job`` at ``scale`` (episodes, change points, cadence, learning start)."""
+    if not 0 < scale <= 1:
+        raise ValueError(f"--scale must be in (0, 1], got {scale}")
+    if runs <= 0:
+        raise ValueError(f"--runs must be > 0, got {runs}")
+    episodes = max(2, round(job.episodes * scale))
+    eval_every = max(1, round(protocol.eval_every * scale))
+    over = {"runs": runs, "episodes": episodes, "eval_every": eval_every, "seed": seed, **job.overrides}
+    over["checkpoint_every"] = max(eval_every, min(1000, episodes // 10 or 1))
+    if job.change_points:
+        cps = []
+        for c in job.change_points:
+            v = max(1, round(c * scale))
+            cps.append(max(v, cps[-1] + 1) if cps else v)
+        over["change_points"] = cps
+    if scale < 1:
+        # the original starts learning after batch_size * 25 transitions; shrink it with the
+        # protocol so a quick look still learns, but never below one batch
+        over["learning_starts"] = max(1024, round(1024 * 25 * scale))
+    return over
+
+
+def job_specs(protocol: Protocol, out: Path, scale: float, runs: int, progress: bool) -> list[JobSpec]:
+    """Resolve every job of ``protocol`` under ``out/<protocol>/``."""
+    base = Path(out) / protocol.name
+    return [
+        JobSpec(str(base / job.name), job.preset, job.scenario, scaled_overrides(job, protocol, scale, runs), progress)
+        for job in protocol.jobs
+    ]
+
+
+def job_status(run_dir: Path) -> str:
+    """done | partial | new, from the run directory's meta.json and checkpoint."""
+    meta = run_dir / "meta.json"
+    if meta.exists():
+        try:
+            status = json.loads(meta.read_text()).get("status")
+        except (json.JSONDecodeError, OSError):
+            status = None
+        if status in ("done", "done-with-failed-runs"):
+            return "done"
+    if (run_dir / "checkpoint.pt").exists() or (run_dir / "checkpoint.pt.prev").exists():
+        return "partial"
+    return "new"
+
+
+def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
+    """Train one job to completion (skip if done, resume if partial); returns (run_dir, status)."""
+    from macph.training import resolve_train_config, run_training
+    from macph.training.config import load_config
+
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    run_dir = Path(spec.run_dir)
+    cfg = resolve_train_config(spec.preset, spec.scenario, overrides=spec.overrides)
+    status = job_status(run_dir)
+    if status != "new":
+        saved = load_config(run_dir / "config.yaml")
+        if saved != cfg:
+            raise ValueError(
+                f"{run_dir} holds a run with a different config (another --scale or --runs?); "
+                f"use another --out or remove it"
+            )
+    if status == "done":
+        return str(run_dir), "skipped"
+    if status == "partial":
+        st, _ = run_training(resume=run_dir, progress=spec.progress)
+    else:
+        st, _ = run_training(spec.preset, spec.scenario, overrides=spec.overrides, out=run_dir,
+                             overwrite=(run_dir / "config.yaml").exists(), progress=spec.progress)
+    return str(run_dir), st
+
+
+def run_jobs(specs: list[JobSpec], jobs: int = 1, use_ray: bool = False) -> list[tuple[str, str]]:
+    """Run every spec: here, in a process pool, or as Ray tasks."""
+    if use_ray:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError("--ray needs Ray: pip install 'macph[ray]'") from None
+        if not ray.is_initialized():
+            ray.init()
+        remote = ray.remote(num_cpus=1)(run_job)
+        return ray.get([remote.remote(s, 1) for s in specs])
+    if jobs <= 1:
+        return [run_job(s) for s in specs]
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(run_job, JobSpec(s.run_dir, s.preset, s.scenario, s.overrides, False), 1) for s in specs]
+        return [f.result() for f in futures]
+
+
+def reproduce(
+    target: str,
+    scale: float = 1.0,
+    out: str | Path = "results",
+    runs: int = 5,
+    jobs: int = 1,
+    use_ray: bool = False,
+    progress: bool = True,
+) -> list[Path]:
+    """Run a paper target (or ``all``) and write its report; returns the report files."""
+    from macph.experiments.report import write_report
+
+    names = list(PROTOCOLS) if target == "all" else [get_protocol(target).name]
+    if jobs <= 0:
+        raise ValueError(f"--jobs must be > 0, got {jobs}")
+    files: list[Path] = []
+    for name in names:
+        protocol = PROTOCOLS[name]
+        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray)
+        results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
+        proto_dir = Path(out) / name
+        (proto_dir / "protocol.json").write_text(
+            json.dumps({"name": name, "title": protocol.title, "window": protocol.window, "scale": scale,
+                        "runs": runs, "jobs": [{"run_dir": d, "status": s} for d, s in results]}, indent=2)
+        )
+        files += write_report([Path(d) for d, _ in results], proto_dir / "report", window=protocol.window,
+                              title=protocol.title, target=name)
+    return files
+
+
+def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
+    """Run directories among ``paths`` or below them (a run directory holds config.yaml)."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise ValueError(f"{p} does not exist")
+        if (p / "config.yaml").exists():
+            found.append(p)
+        else:
+            found.extend(sorted(c.parent for c in p.rglob("config.yaml")))
+    return found

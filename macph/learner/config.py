@@ -1,0 +1,153 @@
+"""The learner's configuration: one frozen dataclass of switches and hyperparameters.
+
+Every algorithm (DDPG, MADDPG, MATD3, MAC, MAP, MAH, MACPH) is a value of :class:`LearnerConfig`
+(see :mod:`macph.learner.presets`). Defaults are MADDPG's (paper Table 1 and the original code).
+Each switch is read in exactly one place:
+
+- ``critic``       -> :func:`macph.learner.learner.make_critic_input` (the critic input builder)
+- ``critic_loss``  -> :func:`macph.learner.losses.critic_loss` (the critic loss)
+- ``exploration``  -> :func:`macph.learner.exploration.make_exploration` (the exploration module)
+- ``twin_critics`` -> :attr:`LearnerConfig.n_critics` (the target takes a min over that many critics,
+  the priority a max: both are no-ops for one critic)
+- ``target_noise`` -> the target computation (:meth:`macph.learner.learner.Learner.td_target`)
+- ``policy_delay`` -> the update schedule (:meth:`macph.learner.learner.Learner.update`)
+- ``replay``       -> ``macph.buffers.make_buffer`` (the learner only sees the batches)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+try:  # the buffers layer is written concurrently; the learner must import without it
+    from macph.buffers import ReplayConfig
+except ImportError:  # pragma: no cover - only until macph.buffers lands
+    ReplayConfig = Any  # type: ignore[misc,assignment]
+
+__all__ = ["ApsnConfig", "LearnerConfig", "ReplayConfig"]
+
+
+def _default_replay() -> Any:
+    """The default replay (uniform, MADDPG), resolved lazily from ``macph.buffers``."""
+    from macph.buffers import ReplayConfig as _RC  # noqa: PLC0415 - lazy on purpose
+
+    return _RC()
+
+
+def _fail(cls: str, name: str, value: Any, rule: str) -> None:
+    raise ValueError(f"{cls}.{name} must be {rule}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ApsnConfig:
+    """Adaptive parameter-space noise (paper Section 4.2, Eqs. 11-14; Plappert et al. 2018)."""
+
+    sigma0: float = 0.2
+    """Initial std σ_0 of the Gaussian added to every actor weight and bias (paper's best, Figure 5)."""
+    sigma_des: float = 0.1
+    """Desired action-space distance σ_des: σ grows while the RMS distance d ≤ σ_des, else shrinks (Eq. 14)."""
+    alpha: float = 1.01
+    """Adaptation factor α_a > 1: σ ← α_a·σ or σ/α_a once per update (Eq. 14)."""
+
+    def __post_init__(self) -> None:
+        if not self.sigma0 > 0:
+            _fail("ApsnConfig", "sigma0", self.sigma0, "> 0")
+        if not self.sigma_des > 0:
+            _fail("ApsnConfig", "sigma_des", self.sigma_des, "> 0")
+        if not self.alpha > 1:
+            _fail("ApsnConfig", "alpha", self.alpha, "> 1")
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Switches and hyperparameters of the one multi-agent off-policy learner (defaults: MADDPG)."""
+
+    lr: float = 0.01
+    """Adam learning rate for actors and critics (β 0.9/0.999, ε 1e-8, as TF1's AdamOptimizer)."""
+    gamma: float = 0.95
+    """Discount γ of the critic target y = r + γ(1 − done)·Q'(o', a') (paper Eq. 5)."""
+    tau: float = 0.01
+    """Soft target update rate: θ' ← τθ + (1 − τ)θ' (paper Eqs. 18-19; the original's polyak 0.99)."""
+    hidden: int = 64
+    """Units per hidden layer of every actor and critic MLP."""
+    n_layers: int = 2
+    """Number of hidden ReLU layers (the output layer is linear)."""
+    batch_size: int = 1024
+    """Transitions per minibatch per (run, learning agent), |B|."""
+    grad_clip: float = 0.5
+    """Gradient-norm clip applied to each parameter tensor of each network separately (the original's
+    per-variable ``clip_by_norm``)."""
+    actor_reg: float = 1e-3
+    """Weight of the actor regulariser mean(logits²) added to the actor loss (the original's p_reg)."""
+    critic: Literal["central", "local"] = "central"
+    """Critic input: ``central`` = all observations then all actions (MADDPG), ``local`` = own
+    observation and own action (independent DDPG learners)."""
+    twin_critics: bool = False
+    """Two critics per agent, min of the two targets, actor trained on Q1 (MATD3)."""
+    policy_delay: int = 1
+    """Actor and all target networks are updated on every ``policy_delay``-th critic update (MATD3: 2)."""
+    target_noise: float = 0.0
+    """Std of the Gaussian added to every component of the target actions (MATD3 smoothing: 0.2; 0 = off)."""
+    target_noise_clip: float = 0.5
+    """The target smoothing noise is clipped to ±this before it is added."""
+    exploration: Literal["gumbel", "param_noise"] = "gumbel"
+    """Behaviour policy: ``gumbel`` = Gumbel-softmax sample of the online actor (MADDPG), ``param_noise``
+    = adaptive parameter-space noise (APSN), a deterministic softmax of a perturbed actor."""
+    apsn: ApsnConfig = field(default_factory=ApsnConfig)
+    """Adaptive parameter-space noise settings (used when ``exploration == "param_noise"``)."""
+    critic_loss: Literal["mse", "huber"] = "mse"
+    """Critic regression loss, IS-weighted: ``mse`` (paper Eq. 9) or ``huber`` (Eq. 16)."""
+    huber_delta: float = 1.0
+    """Threshold Δ of the Huber loss (Eq. 15)."""
+    replay: ReplayConfig = field(default_factory=_default_replay)
+    """Replay buffer (uniform | prioritised | composite), built by ``macph.buffers.make_buffer``."""
+
+    def __post_init__(self) -> None:
+        c = "LearnerConfig"
+        if not self.lr > 0:
+            _fail(c, "lr", self.lr, "> 0")
+        if not 0 <= self.gamma < 1:
+            _fail(c, "gamma", self.gamma, "in [0, 1)")
+        if not 0 < self.tau <= 1:
+            _fail(c, "tau", self.tau, "in (0, 1]")
+        if not (isinstance(self.hidden, int) and self.hidden > 0):
+            _fail(c, "hidden", self.hidden, "a positive int")
+        if not (isinstance(self.n_layers, int) and self.n_layers > 0):
+            _fail(c, "n_layers", self.n_layers, "a positive int")
+        if not (isinstance(self.batch_size, int) and self.batch_size > 0):
+            _fail(c, "batch_size", self.batch_size, "a positive int")
+        if not self.grad_clip > 0:
+            _fail(c, "grad_clip", self.grad_clip, "> 0")
+        if not self.actor_reg >= 0:
+            _fail(c, "actor_reg", self.actor_reg, ">= 0")
+        if self.critic not in ("central", "local"):
+            _fail(c, "critic", self.critic, "'central' or 'local'")
+        if not isinstance(self.twin_critics, bool):
+            _fail(c, "twin_critics", self.twin_critics, "a bool")
+        if not (isinstance(self.policy_delay, int) and self.policy_delay >= 1):
+            _fail(c, "policy_delay", self.policy_delay, "an int >= 1")
+        if not self.target_noise >= 0:
+            _fail(c, "target_noise", self.target_noise, ">= 0")
+        if not self.target_noise_clip >= 0:
+            _fail(c, "target_noise_clip", self.target_noise_clip, ">= 0")
+        if self.exploration not in ("gumbel", "param_noise"):
+            _fail(c, "exploration", self.exploration, "'gumbel' or 'param_noise'")
+        if not isinstance(self.apsn, ApsnConfig):
+            _fail(c, "apsn", self.apsn, "an ApsnConfig")
+        if self.critic_loss not in ("mse", "huber"):
+            _fail(c, "critic_loss", self.critic_loss, "'mse' or 'huber'")
+        if not self.huber_delta > 0:
+            _fail(c, "huber_delta", self.huber_delta, "> 0")
+        kind = getattr(self.replay, "kind", None)
+        if kind == "composite":
+            recent = getattr(self.replay, "recent")
+            if not recent < self.batch_size:
+                raise ValueError(
+                    f"LearnerConfig.replay.recent must be < batch_size ({self.batch_size}) for composite "
+                    f"replay (the batch is all |T| recent transitions plus |B| - |T| prioritised ones), got {recent!r}"
+                )
+
+    @property
+    def n_critics(self) -> int:
+        """Critics per agent, C: 2 with ``twin_critics`` else 1 (the one place that reads that switch)."""
+        return 2 if self.twin_critics else 1

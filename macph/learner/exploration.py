@@ -1,0 +1,154 @@
+"""Behaviour policies: Gumbel-softmax sampling (MADDPG) and adaptive parameter-space noise (APSN).
+
+Both act on actor-group layout: observations ``[G, rows, obs_dim]`` with G = R·N groups (run-major),
+actions ``[G, rows, act_dim]``. Only the *behaviour* differs; the learning actor, the critics, the
+targets and the policy gradient are the same for both (the perturbed actor is used only to act).
+:func:`make_exploration` is the one place that reads ``LearnerConfig.exploration``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from macph.learner.config import ApsnConfig, LearnerConfig
+from macph.learner.losses import gumbel_softmax, head_softmax
+from macph.learner.networks import mlp_forward
+
+__all__ = ["GumbelExploration", "ParamNoiseExploration", "make_exploration"]
+
+
+class GumbelExploration:
+    """Act with a soft Gumbel-softmax sample (temperature 1) of the online actor, per action head."""
+
+    def __init__(self, heads: Sequence[int], num_runs: int, n_agents: int, generator: torch.Generator) -> None:
+        self.heads = tuple(heads)
+        self.R, self.N = num_runs, n_agents
+        self.gen = generator
+
+    def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
+        """``obs [R·N, rows, obs_dim] -> soft actions [R·N, rows, act_dim]`` (fresh noise every call)."""
+        logits = mlp_forward(params, obs)
+        u = torch.rand(logits.shape, generator=self.gen)
+        return gumbel_softmax(logits, self.heads, u)
+
+    def reset_noise(self, params: Sequence[Tensor]) -> None:
+        """No episode-level state: a no-op."""
+
+    def adapt(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> dict[str, Tensor]:
+        """Nothing to adapt; returns no statistics."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        pass
+
+
+class ParamNoiseExploration:
+    """Adaptive parameter-space noise (paper Section 4.2; Plappert et al. 2018, OpenAI baselines).
+
+    - ``sigma [R, N]``: one noise scale per (run, agent), starting at σ_0.
+    - Behaviour actor ``θ̃ = θ + ε, ε ~ N(0, σ²I)`` on every weight and bias (Eq. 11), drawn by
+      :meth:`reset_noise` at each episode start from the actor *as it is then* and kept fixed for
+      the episode, even if the actor is updated meanwhile (baselines' perturbed copy).
+    - Acting is deterministic: per-head softmax of the perturbed logits (Eq. 12).
+    - :meth:`adapt` (once per update): a *separate, fresh* perturbation at the current σ (baselines'
+      "adaptive_param_noise_actor"); ``d = sqrt(mean over batch and action dims of (softmax(clean) −
+      softmax(perturbed))²)`` (Eq. 13 as an RMS distance of action probabilities, as baselines' formula);
+      then σ ← α·σ if d ≤ σ_des else σ/α (Eq. 14).
+    """
+
+    def __init__(
+        self,
+        heads: Sequence[int],
+        num_runs: int,
+        n_agents: int,
+        generator: torch.Generator,
+        cfg: ApsnConfig,
+        actor_params: Sequence[Tensor],
+    ) -> None:
+        self.heads = tuple(heads)
+        self.R, self.N = num_runs, n_agents
+        self.gen = generator
+        self.cfg = cfg
+        self.sigma = torch.full((num_runs, n_agents), float(cfg.sigma0))
+        self.last_distance = torch.zeros(num_runs, n_agents)
+        self.perturbed: list[Tensor] = [torch.empty_like(p, requires_grad=False) for p in actor_params]
+        self.reset_noise(actor_params)
+
+    def _perturb_into(self, params: Sequence[Tensor], out: Sequence[Tensor]) -> None:
+        """``out_l ← θ_l + σ_group·N(0, 1)`` for every tensor (no autograd)."""
+        sig = self.sigma.reshape(-1, 1, 1)  # [R·N, 1, 1] broadcasts over each group's tensor
+        for p, o in zip(params, out):
+            torch.randn(o.shape, generator=self.gen, out=o)
+            o.mul_(sig).add_(p.detach())
+
+    @torch.no_grad()
+    def reset_noise(self, params: Sequence[Tensor]) -> None:
+        """Resample the behaviour perturbation at the current σ (call at every episode start)."""
+        self._perturb_into(params, self.perturbed)
+
+    @torch.no_grad()
+    def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
+        """``obs [R·N, rows, obs_dim] -> softmax of the perturbed actor [R·N, rows, act_dim]`` (deterministic)."""
+        return head_softmax(mlp_forward(self.perturbed, obs), self.heads)
+
+    @torch.no_grad()
+    def distance(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> Tensor:
+        """RMS action-probability distance ``d [R, N]`` between the clean actor and a fresh perturbation.
+
+        ``obs [R·N, B, obs_dim]`` are each (run, agent)'s own observations from the update's batch;
+        ``clean_logits`` (same rows) may be passed to reuse the actor loss's forward pass.
+        """
+        fresh = [torch.empty_like(p) for p in params]
+        self._perturb_into(params, fresh)
+        if clean_logits is None:
+            clean_logits = mlp_forward([p.detach() for p in params], obs)
+        diff = head_softmax(clean_logits.detach(), self.heads) - head_softmax(mlp_forward(fresh, obs), self.heads)
+        return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
+
+    @torch.no_grad()
+    def adapt(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> dict[str, Tensor]:
+        """Measure ``d`` and move σ one step (Eq. 14); returns ``{"sigma", "apsn_distance"}`` ``[R, N]``."""
+        d = self.distance(params, obs, clean_logits)
+        a = self.cfg.alpha
+        factor = torch.where(d <= self.cfg.sigma_des, torch.tensor(a), torch.tensor(1.0 / a))
+        # A non-finite d (a diverged run) leaves that run's σ unchanged rather than spreading NaN.
+        factor = torch.where(torch.isfinite(d), factor, torch.tensor(1.0))
+        self.sigma.mul_(factor)
+        self.last_distance.copy_(d)
+        return {"sigma": self.sigma.clone(), "apsn_distance": d}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "sigma": self.sigma.clone(),
+            "last_distance": self.last_distance.clone(),
+            "perturbed": [p.clone() for p in self.perturbed],
+        }
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        self.sigma.copy_(sd["sigma"])
+        self.last_distance.copy_(sd["last_distance"])
+        for p, q in zip(self.perturbed, sd["perturbed"]):
+            p.copy_(q)
+
+
+def make_exploration(
+    cfg: LearnerConfig,
+    heads: Sequence[int],
+    num_runs: int,
+    n_agents: int,
+    generator: torch.Generator,
+    actor_params: Sequence[Tensor],
+) -> GumbelExploration | ParamNoiseExploration:
+    """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch)."""
+    if cfg.exploration == "gumbel":
+        return GumbelExploration(heads, num_runs, n_agents, generator)
+    if cfg.exploration == "param_noise":
+        return ParamNoiseExploration(heads, num_runs, n_agents, generator, cfg.apsn, actor_params)
+    raise ValueError(f"LearnerConfig.exploration must be 'gumbel' or 'param_noise', got {cfg.exploration!r}")

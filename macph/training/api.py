@@ -1,0 +1,144 @@
+"""What the CLI and the experiment runner call: train, resume, evaluate and render runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from macph.configs import ConfigError
+from macph.training.checkpoint import load_checkpoint
+from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
+from macph.training.loop import CHECKPOINT, RunDirError, Trainer, make_env
+
+
+def resolve_train_config(
+    preset: str | None = None,
+    scenario: str | None = None,
+    runs: int | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    config_file: str | Path | None = None,
+    overrides: dict[str, object] | None = None,
+) -> TrainConfig:
+    """Build the config from (in rising precedence) the preset, a YAML file, flags and ``--set``."""
+    base = read_yaml(config_file) if config_file else {}
+    flags = {k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None}
+    merged = dict(flags)
+    merged.update(overrides or {})
+    return build_config(
+        preset=preset or base.get("preset") or "macph",
+        scenario=scenario or base.get("scenario") or "navigation",
+        base={k: v for k, v in base.items() if k not in ("preset", "scenario")},
+        overrides=merged,
+    )
+
+
+def run_training(
+    preset: str | None = None,
+    scenario: str | None = None,
+    runs: int | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    config_file: str | Path | None = None,
+    overrides: dict[str, object] | None = None,
+    out: str | Path | None = None,
+    resume: str | Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> tuple[str, Path]:
+    """Train (or resume) a run; returns ``(status, run_dir)``; status is done or interrupted."""
+    if resume is not None:
+        run_dir = Path(resume)
+        cfg_path = run_dir / "config.yaml"
+        if not cfg_path.exists():
+            raise RunDirError(f"--resume: {run_dir} holds no run (no config.yaml)")
+        cfg = load_config(cfg_path)
+        if episodes is not None and episodes != cfg.episodes:
+            if episodes < cfg.episodes:
+                raise ConfigError(f"--episodes {episodes} is below the run's {cfg.episodes}; a resume only extends")
+            cfg = replace(cfg, episodes=episodes)
+        trainer = Trainer(cfg, run_dir, resume=True, progress=progress)
+        if episodes is not None:  # keep the record in step with the extended length
+            from macph.training.checkpoint import atomic_write_bytes
+            from macph.training.config import dump_config
+
+            atomic_write_bytes(cfg_path, dump_config(trainer.cfg).encode())
+        if trainer.state.episode >= cfg.episodes:
+            return "done", run_dir
+        return trainer.train(), run_dir
+    cfg = resolve_train_config(preset, scenario, runs, episodes, seed, config_file, overrides)
+    run_dir = Path(out) if out is not None else Path("runs") / f"{cfg.preset}-{cfg.scenario}"
+    trainer = Trainer(cfg, run_dir, overwrite=overwrite, progress=progress)
+    return trainer.train(), run_dir
+
+
+def load_trainer(run_dir: str | Path) -> Trainer:
+    """A :class:`Trainer` restored from a run directory's checkpoint (for eval and render)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").exists():
+        raise RunDirError(f"{run_dir} holds no run (no config.yaml)")
+    if not (run_dir / CHECKPOINT).exists():
+        raise RunDirError(f"{run_dir} holds no checkpoint yet")
+    cfg = load_config(run_dir / "config.yaml")
+    return Trainer(cfg, run_dir, resume=True, progress=False)
+
+
+def _phase_episode(cfg: TrainConfig, phase: int | None, default: int) -> tuple[int, int]:
+    """An episode index inside ``phase`` (and the phase index) for a config's schedule."""
+    cps = cfg.resolved_change_points
+    if phase is None:
+        return default, int(np.searchsorted(cps, default, side="right"))
+    if not 0 <= phase <= len(cps):
+        raise ConfigError(f"--phase must be in 0..{len(cps)} for {cfg.scenario}, got {phase}")
+    return (0 if phase == 0 else cps[phase - 1]), phase
+
+
+def evaluate_run(run_dir: str | Path, episodes: int = 100, phase: int | None = None) -> dict[str, Any]:
+    """Greedy team returns per run of a run directory's latest checkpoint."""
+    trainer = load_trainer(run_dir)
+    ep, ph = _phase_episode(trainer.cfg, phase, max(0, trainer.state.episode - 1))
+    per_run = trainer.greedy_returns(episodes, phase_episode=ep)
+    return {
+        "per_run": per_run,
+        "mean": float(per_run.mean()),
+        "std": float(per_run.std()),
+        "phase": ph,
+        "checkpoint_episode": trainer.state.episode,
+    }
+
+
+def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_index: int = 0) -> list[Path]:
+    """GIFs of one greedy episode per phase of a run's checkpoint (``episode-phase<k>.gif``)."""
+    from macph.envs.render import render_frames, save_gif
+
+    trainer = load_trainer(run_dir)
+    cfg = trainer.cfg
+    if not 0 <= run_index < cfg.runs:
+        raise ConfigError(f"--run-index must be in 0..{cfg.runs - 1}, got {run_index}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ph in range(len(cfg.resolved_change_points) + 1):
+        ep, _ = _phase_episode(cfg, ph, 0)
+        env = make_env(cfg, num_worlds=cfg.runs, seed=seed)
+        obs = env.reset(ep)
+        states = [env.get_state()]
+        for _ in range(cfg.episode_length):
+            obs, _, _ = env.step(trainer.learner.act(obs, explore=False))
+            states.append(env.get_state())
+        frames = render_frames(env, states, world=run_index)
+        path = out_dir / f"episode-phase{ph}.gif"
+        save_gif(frames, path)
+        paths.append(path)
+    return paths
+
+
+def latest_checkpoint_episode(run_dir: str | Path) -> int:
+    """Episodes completed in a run directory's checkpoint (0 when there is none)."""
+    path = Path(run_dir) / CHECKPOINT
+    if not path.exists():
+        return 0
+    state, _ = load_checkpoint(path)
+    return int(state["loop"]["episode"])

@@ -1,0 +1,194 @@
+"""The training config: one frozen record of everything a run did.
+
+A run's ``config.yaml`` is :func:`macph.configs.to_dict` of a :class:`TrainConfig`; loading it
+back with :func:`load_config` rebuilds the same config (every key and type checked).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import yaml
+
+from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
+from macph.learner import LearnerConfig, PRESETS, make_preset
+
+SCENARIOS = ("navigation", "communication", "navigation-ns", "communication-ns")
+"""Scenario names: standard and non-stationary (``-ns``) variants of the paper's two tasks."""
+
+PAPER_CHANGE_POINTS = {"navigation-ns": (40_000, 60_000), "communication-ns": (20_000, 30_000)}
+"""The paper's change points (episodes) for the non-stationary scenarios."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training: world, algorithm, schedule, cadence, records."""
+
+    preset: str = "macph"
+    """Algorithm preset the learner config was built from (ddpg, maddpg, matd3, mac, map, mah, macph, macph-td3)."""
+    scenario: str = "navigation"
+    """Scenario: navigation, communication, or their non-stationary variants navigation-ns, communication-ns."""
+    runs: int = 1
+    """Independent runs trained in lockstep as a batch (own seeds, networks, buffers, noise)."""
+    episodes: int = 60_000
+    """Training episodes per run."""
+    seed: int = 0
+    """Base seed; run r uses the seeds derived from (seed, r), recorded in meta.json."""
+    convention: Literal["mpe", "pettingzoo"] = "mpe"
+    """Physics/reward convention: mpe = the original MPE (the paper's), pettingzoo = Farama mpe2 v3."""
+    n_agents: int = 3
+    """Agents (and landmarks) in navigation; communication always has 2 agents."""
+    episode_length: int = 25
+    """Steps per episode (time limit; MPE has no terminal states)."""
+    change_points: tuple[int, ...] | None = None
+    """Episodes at which the world changes (-ns scenarios only); None = the paper's (scaled by change_scale)."""
+    change_scale: float = 1.0
+    """Factor applied to the paper's change points when change_points is None (quick looks)."""
+    learning_starts: int | None = None
+    """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
+    update_every: int = 100
+    """Env steps between updates (each update trains every agent once)."""
+    eval_every: int = 500
+    """Episodes per evaluation point (mean team return of the training episodes since the last point)."""
+    greedy_eval_episodes: int = 0
+    """Greedy (noise-free) evaluation episodes run at each evaluation point; 0 = none."""
+    checkpoint_every: int = 1000
+    """Episodes between checkpoints (also written at the end and on Ctrl-C)."""
+    save_buffers: bool = False
+    """Include the replay buffers in checkpoints (large; needed for bit-exact resume)."""
+    tensorboard: bool = True
+    """Write TensorBoard event files (losses, APSN sigma, priority statistics, returns)."""
+    learner: LearnerConfig = field(default_factory=lambda: make_preset("macph"))
+    """The learner's switches and hyperparameters (resolved from the preset plus overrides)."""
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
+        if self.preset not in PRESETS:
+            raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.n_agents < 1:
+            raise ConfigError(f"n_agents must be >= 1, got {self.n_agents}")
+        if self.greedy_eval_episodes < 0:
+            raise ConfigError(f"greedy_eval_episodes must be >= 0, got {self.greedy_eval_episodes}")
+        if self.learning_starts is not None and self.learning_starts < 0:
+            raise ConfigError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if self.change_scale <= 0:
+            raise ConfigError(f"change_scale must be > 0, got {self.change_scale}")
+        if self.change_points is not None and not self.non_stationary and self.change_points:
+            raise ConfigError(
+                f"change_points is only for the -ns scenarios, got {list(self.change_points)} for {self.scenario}"
+            )
+        cps = self.resolved_change_points
+        if any(c <= 0 for c in cps) or any(b <= a for a, b in zip(cps, cps[1:])):
+            raise ConfigError(f"change_points must be positive and strictly increasing, got {list(cps)}")
+        if cps and cps[-1] >= self.episodes:
+            raise ConfigError(
+                f"change_points must lie inside training (< episodes = {self.episodes}), got {list(cps)}"
+            )
+        if self.learner.replay.capacity < self.learner.batch_size:
+            raise ConfigError(
+                f"learner.batch_size ({self.learner.batch_size}) must not exceed the replay capacity "
+                f"learner.replay.capacity ({self.learner.replay.capacity})"
+            )
+        if self.learning_start_transitions < self.learner.batch_size:
+            raise ConfigError(
+                f"learning_starts ({self.learning_start_transitions}) must be >= learner.batch_size "
+                f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
+            )
+
+    @property
+    def non_stationary(self) -> bool:
+        """Whether the scenario has a change-point schedule."""
+        return self.scenario.endswith("-ns")
+
+    @property
+    def base_scenario(self) -> str:
+        """The scenario without its ``-ns`` suffix."""
+        return self.scenario.removesuffix("-ns")
+
+    @property
+    def resolved_change_points(self) -> tuple[int, ...]:
+        """Change points actually used (empty for standard scenarios)."""
+        if not self.non_stationary:
+            return ()
+        if self.change_points is not None:
+            return tuple(self.change_points)
+        return tuple(max(1, round(c * self.change_scale)) for c in PAPER_CHANGE_POINTS[self.scenario])
+
+    @property
+    def learning_start_transitions(self) -> int:
+        """Transitions per run before learning (the original: batch_size * episode_length)."""
+        if self.learning_starts is not None:
+            return self.learning_starts
+        return self.learner.batch_size * self.episode_length
+
+    @property
+    def total_steps(self) -> int:
+        """Env steps per run over the whole training."""
+        return self.episodes * self.episode_length
+
+
+def build_config(
+    preset: str = "macph",
+    scenario: str = "navigation",
+    base: dict | None = None,
+    overrides: dict[str, object] | None = None,
+) -> TrainConfig:
+    """Resolve a :class:`TrainConfig` from a preset, a plain-data base (YAML file) and dotted overrides.
+
+    The learner starts from the preset's switches; ``base['learner']`` and ``learner.*`` overrides
+    refine it. Unknown keys, wrong types and invalid values raise :class:`ConfigError`.
+    """
+    data: dict = {"preset": preset, "scenario": scenario}
+    data = merge(data, base or {})
+    for key, value in (overrides or {}).items():
+        set_dotted(data, key, value)
+    preset_name = data.get("preset", preset)
+    if not isinstance(preset_name, str) or preset_name not in PRESETS:
+        raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {preset_name!r}")
+    learner_data = merge(to_dict(make_preset(preset_name)), data.get("learner") or {})
+    data["learner"] = from_dict(LearnerConfig, learner_data, "learner")
+    return from_dict(TrainConfig, data)
+
+
+def load_config(path: str | Path) -> TrainConfig:
+    """Read a run's ``config.yaml`` back into a :class:`TrainConfig`."""
+    data = read_yaml(path)
+    if "learner" in data and isinstance(data["learner"], dict):
+        data = dict(data)
+        data["learner"] = from_dict(LearnerConfig, data["learner"], "learner")
+    return from_dict(TrainConfig, data)
+
+
+def read_yaml(path: str | Path) -> dict:
+    """Load a YAML mapping, with a clear error for a missing or malformed file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except yaml.YAMLError as exc:
+        line = getattr(getattr(exc, "problem_mark", None), "line", None)
+        where = f" (line {line + 1})" if line is not None else ""
+        raise ConfigError(f"config file {path} is not valid YAML{where}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of config keys, got {type(data).__name__}")
+    return data
+
+
+def dump_config(cfg: TrainConfig) -> str:
+    """The YAML text of a config (its run record)."""
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+def replace(cfg: TrainConfig, **changes) -> TrainConfig:
+    """A copy of ``cfg`` with fields changed (validated again)."""
+    return dataclasses.replace(cfg, **changes)

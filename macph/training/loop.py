@@ -1,0 +1,462 @@
+"""The training loop: R independent runs of one preset, in lockstep, over a batched world.
+
+One world per run; every tensor carries the run axis first. The learner never sees the schedule:
+phase changes happen inside ``env.reset(episode)`` at episode boundaries, for all runs at once.
+
+Run directory (the run's record)::
+
+    config.yaml     resolved TrainConfig (its record; change points resolved)
+    meta.json       versions, seeds, spec, status (running / done / interrupted / failed runs)
+    returns.npy     float32 [R, episodes_done]: team return per run per episode
+    evals.csv       one row per evaluation point: episode, mean and per-run returns, greedy returns
+    checkpoint.pt   latest checkpoint (and checkpoint.pt.prev, the one before)
+    tb/             TensorBoard events
+    curve.png       training curve (written at the end)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import pickle
+import platform
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+import macph
+from macph.buffers import make_buffer
+from macph.configs import ConfigError, to_dict
+from macph.envs import make_vec_env
+from macph.learner import Learner
+from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
+from macph.training.config import TrainConfig, dump_config, load_config, replace
+
+CHECKPOINT = "checkpoint.pt"
+
+
+class RunDirError(RuntimeError):
+    """The run directory cannot be used as asked (holds another run, holds no run, ...)."""
+
+
+@dataclass
+class LoopState:
+    """Counters of a training, saved in checkpoints."""
+
+    episode: int = 0
+    """Episodes completed per run."""
+    steps: int = 0
+    """Env steps completed per run."""
+    updates: int = 0
+    """Updates done (each trains every agent of every run once)."""
+
+
+def run_seeds(cfg: TrainConfig) -> list[int]:
+    """Per-run seeds derived from the base seed (recorded in meta.json)."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(cfg.seed).spawn(cfg.runs)]
+
+
+def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None):
+    """The batched world for ``cfg`` (one world per run unless ``num_worlds`` says otherwise)."""
+    kwargs: dict[str, Any] = {}
+    if cfg.base_scenario == "navigation":
+        kwargs["n_agents"] = cfg.n_agents
+    if cfg.non_stationary:
+        kwargs["change_points"] = cfg.resolved_change_points
+    return make_vec_env(
+        cfg.scenario,
+        num_worlds=cfg.runs if num_worlds is None else num_worlds,
+        seed=cfg.seed if seed is None else seed,
+        convention=cfg.convention,
+        episode_length=cfg.episode_length,
+        **kwargs,
+    )
+
+
+class Trainer:
+    """Trains ``cfg.runs`` runs of ``cfg.preset`` and keeps the run directory up to date."""
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        out_dir: str | Path,
+        *,
+        resume: bool = False,
+        overwrite: bool = False,
+        progress: bool = True,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.out = Path(out_dir)
+        self.progress = progress
+        self.log = log or (lambda msg: print(msg, file=sys.stderr))
+        if cfg.non_stationary and cfg.change_points is None:
+            cfg = replace(cfg, change_points=cfg.resolved_change_points)
+        self.cfg = cfg
+        self._prepare_dir(resume, overwrite)
+        self.env = make_env(cfg)
+        self.spec = self.env.spec
+        self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
+        self.buffer = make_buffer(
+            cfg.learner.replay, cfg.runs, self.spec.n_agents, self.spec.obs_dim, self.spec.act_dim, seed=cfg.seed
+        )
+        self.state = LoopState()
+        self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
+        self.failed: dict[int, str] = {}
+        self._stats: dict[str, list[np.ndarray]] = {}
+        self._stop = False
+        self._writer = None
+        if resume:
+            self._restore()
+        else:
+            self._write_meta("running")
+
+    # ------------------------------------------------------------------ run directory
+    def _prepare_dir(self, resume: bool, overwrite: bool) -> None:
+        cfg_path = self.out / "config.yaml"
+        if resume:
+            if not (self.out / CHECKPOINT).exists() and not (self.out / (CHECKPOINT + ".prev")).exists():
+                raise RunDirError(f"--resume: {self.out} holds no run to resume (no {CHECKPOINT})")
+            return
+        if cfg_path.exists() and not overwrite:
+            try:
+                existing = load_config(cfg_path)
+            except ConfigError:
+                existing = None
+            if existing != self.cfg:
+                raise RunDirError(
+                    f"{self.out} already holds a different run; pass --overwrite to replace it "
+                    f"or --resume to continue it"
+                )
+            raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
+        self.out.mkdir(parents=True, exist_ok=True)
+        if overwrite:
+            for name in (CHECKPOINT, CHECKPOINT + ".prev", "returns.npy", "evals.csv", "meta.json"):
+                (self.out / name).unlink(missing_ok=True)
+        atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
+
+    def _write_meta(self, status: str) -> None:
+        meta = {
+            "status": status,
+            "episode": self.state.episode,
+            "steps": self.state.steps,
+            "updates": self.state.updates,
+            "seeds": run_seeds(self.cfg),
+            "base_seed": self.cfg.seed,
+            "failed_runs": {str(k): v for k, v in self.failed.items()},
+            "spec": {
+                "n_agents": self.spec.n_agents,
+                "obs_dim": self.spec.obs_dim,
+                "act_heads": list(self.spec.act_heads),
+                "episode_length": self.spec.episode_length,
+            },
+            "versions": {
+                "macph": macph.__version__,
+                "torch": torch.__version__,
+                "numpy": np.__version__,
+                "python": platform.python_version(),
+            },
+            "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+        atomic_write_bytes(self.out / "meta.json", json.dumps(meta, indent=2).encode())
+
+    def _write_returns(self) -> None:
+        buf = io.BytesIO()
+        np.save(buf, self.returns[:, : self.state.episode])
+        atomic_write_bytes(self.out / "returns.npy", buf.getvalue())
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> None:
+        """Write the whole training state atomically, then the records that mirror it."""
+        state = {
+            "config": to_dict(self.cfg),
+            "loop": vars(self.state).copy(),
+            "learner": self.learner.state_dict(),
+            "env": pickle.dumps(self.env),
+            "buffer": self.buffer.state_dict() if self.cfg.save_buffers else None,
+            "returns": self.returns[:, : self.state.episode].copy(),
+            "failed": dict(self.failed),
+            "stats": self._stats,
+        }
+        save_checkpoint(self.out / CHECKPOINT, state)
+        self._write_returns()
+        self._write_meta("running")
+
+    def _restore(self) -> None:
+        try:
+            state, used = load_checkpoint(self.out / CHECKPOINT)
+        except CheckpointError as exc:
+            raise RunDirError(str(exc)) from None
+        if used.name != CHECKPOINT:
+            self.log(f"warning: latest checkpoint unusable; resuming from the previous one ({used.name})")
+        self.state = LoopState(**state["loop"])
+        self.learner.load_state_dict(state["learner"])
+        self.env = pickle.loads(state["env"])
+        if state["buffer"] is not None:
+            self.buffer.load_state_dict(state["buffer"])
+        elif self.state.steps > 0:
+            self.log("note: checkpoint holds no replay buffers (save_buffers=false); refilling before learning")
+        done = state["returns"]
+        self.returns[:, : done.shape[1]] = done
+        self.failed = {int(k): v for k, v in state["failed"].items()}
+        self._stats = state.get("stats", {})
+        self._buffer_restored = state["buffer"] is not None
+        # the evaluation log after the checkpoint is rebuilt from the restored returns
+        self._rewrite_evals()
+
+    # ------------------------------------------------------------------ training
+    def _request_stop(self, signum, frame) -> None:  # noqa: ARG002 - signal handler signature
+        if self._stop:  # a second Ctrl-C stops at once
+            raise KeyboardInterrupt
+        self._stop = True
+
+    def train(self) -> str:
+        """Train until ``cfg.episodes``; returns the final status (done / interrupted)."""
+        cfg = self.cfg
+        old_handler = signal.signal(signal.SIGINT, self._request_stop)
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.episodes, initial=self.state.episode, unit="ep", dynamic_ncols=True, file=sys.stderr)
+        try:
+            status = self._loop(bar)
+        finally:
+            signal.signal(signal.SIGINT, old_handler)
+            if bar is not None:
+                bar.close()
+            if self._writer is not None:
+                self._writer.close()
+        return status
+
+    def _loop(self, bar) -> str:
+        cfg, env, learner, buffer = self.cfg, self.env, self.learner, self.buffer
+        R, N = cfg.runs, self.spec.n_agents
+        done_flags = np.zeros((R, N), dtype=np.float32)
+        ep_ret = np.zeros(R, dtype=np.float64)
+        starts = cfg.learning_start_transitions
+        while self.state.episode < cfg.episodes:
+            if self._stop:
+                self.checkpoint()
+                self._write_meta("interrupted")
+                self.log(
+                    f"interrupted at episode {self.state.episode}; checkpoint written. "
+                    f"Continue with: macph train --resume {self.out}"
+                )
+                return "interrupted"
+            ep = self.state.episode
+            obs = env.reset(ep)
+            learner.reset_noise()
+            ep_ret[:] = 0.0
+            for _ in range(cfg.episode_length):
+                act = learner.act(obs)
+                if self.failed:
+                    act[list(self.failed)] = 0.0
+                next_obs, rew, _ = env.step(act)
+                buffer.add(obs, act, rew, next_obs, done_flags)
+                ep_ret += rew.mean(axis=1)
+                obs = next_obs
+                self.state.steps += 1
+                if self.state.steps % cfg.update_every == 0 and len(buffer) >= starts:
+                    beta = self._beta()
+                    stats = learner.update(buffer, beta)
+                    self.state.updates += 1
+                    self._collect(stats)
+            self.returns[:, ep] = ep_ret
+            if self.failed:
+                self.returns[list(self.failed), ep] = np.nan
+            self.state.episode = ep + 1
+            if self.state.episode % cfg.eval_every == 0:
+                self._evaluate()
+            if self.state.episode % cfg.checkpoint_every == 0 or self.state.episode == cfg.episodes:
+                self.checkpoint()
+            if bar is not None:
+                bar.update(1)
+                if self.state.episode % cfg.eval_every == 0:
+                    bar.set_postfix(eval=f"{self._last_eval:.2f}", refresh=False)
+        self._finish()
+        return "done"
+
+    def _beta(self) -> float:
+        """PER's β, annealed linearly from beta0 to 1 over the training's steps."""
+        b0 = self.cfg.learner.replay.beta0
+        frac = min(1.0, self.state.steps / max(1, self.cfg.total_steps))
+        return b0 + frac * (1.0 - b0)
+
+    def _collect(self, stats: dict[str, torch.Tensor]) -> None:
+        finite = stats.get("finite")
+        if finite is not None:
+            finite = finite.detach().cpu().numpy().astype(bool)
+            for r in np.flatnonzero(~finite):
+                if int(r) in self.failed:
+                    continue
+                bad = [k for k, v in stats.items() if k != "finite" and not torch.isfinite(v[r]).all()]
+                what = ", ".join(bad) or "parameters"
+                msg = f"non-finite {what} at step {self.state.steps} (update {self.state.updates})"
+                self.failed[int(r)] = msg
+                self.log(
+                    f"error: run {r} stopped: {msg}; its last good state is {CHECKPOINT} "
+                    f"(kept as checkpoint.run{r}-last-good.pt); the other runs go on"
+                )
+                self._keep_last_good(int(r))
+        for k, v in stats.items():
+            if k == "finite":
+                continue
+            self._stats.setdefault(k, []).append(v.detach().float().cpu().numpy())
+
+    def _keep_last_good(self, run: int) -> None:
+        src = self.out / CHECKPOINT
+        if src.exists():
+            atomic_write_bytes(self.out / f"checkpoint.run{run}-last-good.pt", src.read_bytes())
+        if len(self.failed) == self.cfg.runs:
+            self._stop = True
+
+    @property
+    def _last_eval(self) -> float:
+        ep = self.state.episode
+        block = self.returns[:, max(0, ep - self.cfg.eval_every) : ep]
+        with np.errstate(all="ignore"):
+            return float(np.nanmean(block)) if np.isfinite(block).any() else math.nan
+
+    def _evaluate(self) -> None:
+        ep = self.state.episode
+        block = self.returns[:, ep - self.cfg.eval_every : ep]
+        with np.errstate(all="ignore"):
+            per_run = block.mean(axis=1)
+        greedy = self.greedy_returns(self.cfg.greedy_eval_episodes) if self.cfg.greedy_eval_episodes else None
+        self._append_eval(ep, per_run, greedy)
+        self._tensorboard(ep, per_run, greedy)
+        self._stats = {}
+
+    def greedy_returns(self, episodes: int, phase_episode: int | None = None) -> np.ndarray:
+        """Mean team return per run of ``episodes`` greedy (noise-free) episodes, in the phase of
+        ``phase_episode`` (default: the current episode). Uses its own world so training is untouched."""
+        cfg = self.cfg
+        env = make_env(cfg, seed=cfg.seed + 7_919)
+        ep_idx = self.state.episode if phase_episode is None else phase_episode
+        total = np.zeros(cfg.runs)
+        for _ in range(episodes):
+            obs = env.reset(ep_idx)
+            for _ in range(cfg.episode_length):
+                obs, rew, _ = env.step(self.learner.act(obs, explore=False))
+                total += rew.mean(axis=1)
+        return total / episodes
+
+    def _append_eval(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
+        path = self.out / "evals.csv"
+        new = not path.exists()
+        with open(path, "a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(self._eval_header())
+            w.writerow(self._eval_row(ep, per_run, greedy))
+
+    def _eval_header(self) -> list[str]:
+        R = self.cfg.runs
+        return (
+            ["episode", "mean_return", "original_view"]
+            + [f"run{r}" for r in range(R)]
+            + ["greedy_mean"]
+            + [f"greedy_run{r}" for r in range(R)]
+        )
+
+    def _eval_row(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> list[Any]:
+        with np.errstate(all="ignore"):
+            mean = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
+        g = [""] * (self.cfg.runs + 1) if greedy is None else [float(greedy.mean()), *map(float, greedy)]
+        # the original MADDPG logged the sum over agents of the shared reward: N x our team return
+        return [ep, mean, self.spec.n_agents * mean, *map(float, per_run), *g]
+
+    def _rewrite_evals(self) -> None:
+        """Rebuild evals.csv from the returns (after a resume, rows past the checkpoint are dropped)."""
+        path = self.out / "evals.csv"
+        old: dict[int, list[str]] = {}
+        if path.exists():
+            with open(path, newline="") as fh:
+                rows = list(csv.reader(fh))
+            old = {int(r[0]): r for r in rows[1:] if r and r[0].isdigit()}
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(self._eval_header())
+        every = self.cfg.eval_every
+        for ep in range(every, self.state.episode + 1, every):
+            if ep in old:
+                w.writerow(old[ep])
+            else:
+                with np.errstate(all="ignore"):
+                    w.writerow(self._eval_row(ep, self.returns[:, ep - every : ep].mean(axis=1), None))
+        atomic_write_bytes(path, buf.getvalue().encode())
+
+    def _tensorboard(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
+        if not self.cfg.tensorboard:
+            return
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(str(self.out / "tb"), purge_step=ep)
+        w = self._writer
+        w.add_scalar("train/return", float(np.nanmean(per_run)), ep)
+        for r, v in enumerate(per_run):
+            w.add_scalar(f"train/return_run{r}", float(v), ep)
+        if greedy is not None:
+            w.add_scalar("eval/greedy_return", float(greedy.mean()), ep)
+        for key, values in self._stats.items():
+            arr = np.stack(values)  # [updates, R, ...]
+            with np.errstate(all="ignore"):
+                w.add_scalar(f"train/{key}", float(np.nanmean(arr)), ep)
+                if key == "sigma" and arr.ndim == 3:
+                    for r in range(arr.shape[1]):
+                        for i in range(arr.shape[2]):
+                            w.add_scalar(f"apsn/sigma_run{r}_agent{i}", float(arr[-1, r, i]), ep)
+        w.flush()
+
+    def _finish(self) -> None:
+        status = "done" if not self.failed else "done-with-failed-runs"
+        self._write_meta(status)
+        try:
+            from macph.experiments.plots import plot_training_curve
+            from macph.experiments.records import load_record
+
+            plot_training_curve(load_record(self.out), self.out / "curve.png")
+        except Exception as exc:  # noqa: BLE001 - a plot must never lose a finished training
+            self.log(f"warning: could not draw the training curve: {exc}")
+        self.write_summary()
+
+    def write_summary(self) -> Path:
+        """A short human-readable summary of the run (summary.md)."""
+        cfg = self.cfg
+        curve = self.returns[:, : self.state.episode]
+        lines = [
+            f"# {cfg.preset} on {cfg.scenario}: {cfg.runs} run(s) x {self.state.episode} episodes",
+            "",
+            f"Team return per episode (sum over the {cfg.episode_length} steps of the team reward).",
+            "",
+        ]
+        every = cfg.eval_every
+        P = curve.shape[1] // every
+        if P:
+            pts = curve[:, : P * every].reshape(cfg.runs, P, every).mean(axis=2)
+            lines.append(f"- first evaluation point (episodes 1-{every}): {np.nanmean(pts[:, 0]):.2f}")
+            lines.append(f"- last evaluation point: {np.nanmean(pts[:, -1]):.2f} (per run: "
+                         + ", ".join(f"{v:.2f}" for v in pts[:, -1]) + ")")
+        cps = cfg.resolved_change_points
+        if cps:
+            edges = [0, *cps, self.state.episode]
+            for k, (a, b) in enumerate(zip(edges, edges[1:])):
+                w = min(b - a, max(every, (b - a) // 4))
+                seg = curve[:, max(a, b - w) : b]
+                if seg.size:
+                    lines.append(f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: {np.nanmean(seg):.2f}")
+        if self.failed:
+            lines += ["", "Stopped runs:"] + [f"- run {r}: {m}" for r, m in sorted(self.failed.items())]
+        lines += ["", "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt"]
+        path = self.out / "summary.md"
+        atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+        return path
