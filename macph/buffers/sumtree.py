@@ -109,12 +109,51 @@ class SumTree:
         self._high_water = np.maximum(self._high_water, slots.max(axis=1) + 1)
 
         lo, hi = int(slots.min()), int(slots.max())
-        if (hi - lo + 1) <= 4 * flat.size:
+        # Slice arithmetic costs ~1/10 of a gather per node: use the band when it is not much
+        # bigger than the paths (T * band nodes vs. unique leaves * depth).
+        if self.num_trees * (hi - lo + 1) <= 8 * self.depth * flat.size:
             # Few distinct paths packed in a narrow band (the common case for appends): recompute
             # the band of every level with contiguous slices, cheaper than gathers.
             self._rebuild_range(lo, hi)
         else:
             self._repair_paths(flat)
+
+    def update_columns(self, slots: np.ndarray, values: np.ndarray) -> None:
+        """Write the same ``slots [K]`` in every tree: leaf ``slots[k]`` of tree t := ``values[t, k]``.
+
+        The fast path for appends (every tree gets the new slot at once). ``values`` broadcasts to
+        ``[T, K]``; a repeated slot takes its last value, as in ``update``.
+        """
+        slots = np.asarray(slots)
+        if slots.ndim != 1:
+            raise ValueError(f"slots must be 1-D [K], got {slots.shape}")
+        cols = self._check_slots(np.broadcast_to(slots, (self.num_trees, slots.size)))[0]
+        values = np.broadcast_to(np.asarray(values, dtype=np.float64), (self.num_trees, cols.size))
+        if cols.size == 0:
+            return
+        if not np.all(np.isfinite(values)) or np.any(values < 0):
+            raise ValueError("sum-tree values must be finite and >= 0")
+        order = np.argsort(cols, kind="stable")  # K elements only: cheap, and leaves paths sorted
+        cols = cols[order]
+        last = np.empty(cols.shape, dtype=bool)
+        last[:-1] = cols[1:] != cols[:-1]
+        last[-1] = True
+        cols = cols[last]
+        self._tree[:, self.n_leaves + cols] = values[:, order[last]]
+        self._high_water = np.maximum(self._high_water, int(cols[-1]) + 1)
+        lo, hi = int(cols[0]), int(cols[-1])
+        if (hi - lo + 1) <= 2 * self.depth * cols.size:
+            self._rebuild_range(lo, hi)
+            return
+        node = cols + self.n_leaves
+        t = self._tree
+        for _ in range(self.depth):
+            node = node >> 1
+            keep = np.empty(node.shape, dtype=bool)
+            keep[0] = True
+            keep[1:] = node[1:] != node[:-1]
+            node = node[keep]
+            t[:, node] = t[:, 2 * node] + t[:, 2 * node + 1]
 
     def set_leaves(self, leaves: np.ndarray) -> None:
         """Replace the leaves by ``leaves [T, n]`` (slots ``>= n`` become 0) and rebuild every tree.
@@ -130,12 +169,14 @@ class SumTree:
         if not np.all(np.isfinite(leaves)) or np.any(leaves < 0):
             raise ValueError("sum-tree values must be finite and >= 0")
         n = leaves.shape[1]
-        self._tree[:] = 0.0
-        self._high_water[:] = n
-        if n == 0:
-            return
+        # Only leaves below the old high-water mark can be non-zero beyond n: clear those and
+        # rebuild that band, leaving never-touched (lazily mapped) pages alone.
+        top = max(n, int(self._high_water.max()))
         self._tree[:, self.n_leaves : self.n_leaves + n] = leaves
-        self._rebuild_range(0, n - 1)
+        self._tree[:, self.n_leaves + n : self.n_leaves + top] = 0.0
+        self._high_water[:] = n
+        if top > 0:
+            self._rebuild_range(0, top - 1)
 
     # ------------------------------------------------------------------ search
     def find_prefixsum(self, mass: np.ndarray) -> np.ndarray:
@@ -150,15 +191,17 @@ class SumTree:
         mass = np.array(mass, dtype=np.float64, copy=True)
         if mass.ndim != 2 or mass.shape[0] != self.num_trees:
             raise ValueError(f"mass must be [num_trees={self.num_trees}, K], got {mass.shape}")
-        node = np.ones(mass.shape, dtype=np.int64)
-        base = self._row_base
+        base = self._row_base  # [T, 1]: flat index of each row's node 0
+        node = np.repeat(base + 1, mass.shape[1], axis=1)  # flat index of the root, [T, K]
+        flat = self._flat
         for _ in range(self.depth):
-            left = node * 2
-            left_sum = self._flat[base + left]
+            left = 2 * node - base  # flat index of the left child
+            left_sum = flat[left]
             # baselines' rule: go left if the left subtree holds more than the mass, else skip it.
             go_right = left_sum <= mass
-            mass -= np.where(go_right, left_sum, 0.0)
+            mass -= left_sum * go_right
             node = left + go_right
+        node -= base
         return node - self.n_leaves
 
     def stratified_sample(
@@ -211,16 +254,16 @@ class SumTree:
 
     def _repair_paths(self, flat_leaves: np.ndarray) -> None:
         """Recompute the ancestors of the given sorted, unique flat leaf indices, level by level."""
-        width = self._width
-        node = flat_leaves % width
-        base = flat_leaves - node
+        f = flat_leaves
+        base = f - f % self._width  # flat index of each entry's row start (even)
+        flat = self._flat
         for _ in range(self.depth):
-            node = node >> 1
+            f = (f + base) >> 1  # flat parent: base + (f - base) // 2, as base is even
             # Ancestors of sorted leaves stay sorted (within a row and across rows): neighbours
             # compare equal exactly when two paths merge, so drop those before writing.
-            keep = np.empty(node.shape, dtype=bool)
+            keep = np.empty(f.shape, dtype=bool)
             keep[0] = True
-            keep[1:] = (node[1:] != node[:-1]) | (base[1:] != base[:-1])
-            node, base = node[keep], base[keep]
-            left = base + 2 * node
-            self._flat[base + node] = self._flat[left] + self._flat[left + 1]
+            np.not_equal(f[1:], f[:-1], out=keep[1:])
+            f, base = f[keep], base[keep]
+            left = 2 * f - base
+            flat[f] = flat[left] + flat[left + 1]

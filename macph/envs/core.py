@@ -1,8 +1,14 @@
 """Batched particle world: W independent MPE worlds stepped in lockstep.
 
-State is structure-of-arrays over a leading world axis; the step is a fixed sequence of
-vectorised numpy operations (no Python loops over worlds or entities). Entity order is
+State is structure-of-arrays over a leading world axis; the step is a fixed sequence of about
+thirty vectorised numpy operations (no Python loops over worlds or entities). Entity order is
 ``agents (N) | landmarks (L) | obstacle slots (K)``, as MPE's ``world.entities`` (agents first).
+
+Layout, chosen for speed: internally the world axis is the *last* axis (``Pp [2, E, W]``: axis,
+entity, world), so every elementwise operation and every reduction over agents runs numpy's inner
+loop over all W worlds at once instead of over 2-vectors or a handful of entities (which is what
+dominates numpy's cost for thousands of tiny worlds). ``pos [W, E, 2]``, ``vel [W, N, 2]`` and
+``comm [W, N, dim_c]`` are transposed views for callers that want the usual layout.
 """
 
 from __future__ import annotations
@@ -88,14 +94,18 @@ class CounterRNG:
 class BatchedWorld:
     """W lockstep worlds of N movable agents, L landmarks and K obstacle slots.
 
-    Arrays (float64 unless noted):
-      * ``pos [W, E, 2]`` positions of all entities (E = N + L + K); only agents move.
-      * ``vel [W, N, 2]`` agent velocities (landmarks and obstacles are immovable).
-      * ``comm [W, N, dim_c]`` communication states (the last say vector; zeros when silent).
-      * ``size [E]``, ``mass [N]``, ``collide [E]`` (bool): entity properties, shared by all worlds.
-      * ``obstacle_active [K]`` (bool): which obstacle slots exist in the current phase.
-    Contact pairs are precomputed (``set_pairs``) whenever the set of colliding entities changes,
-    which happens only at an episode boundary.
+    State (float64, world axis last):
+      * ``Pp [2, E, W]`` positions of all entities (E = N + L + K); only agents move.
+        ``pos [W, E, 2]`` is a view of it.
+      * ``Vp [2, N, W]`` agent velocities (landmarks and obstacles are immovable);
+        ``vel [W, N, 2]`` is a view of it.
+      * ``Cp [dim_c, N, W]`` communication states (the last say vector; zeros when silent);
+        ``comm [W, N, dim_c]`` is a view of it.
+    Shared by all worlds: ``size [E]``, ``mass [N]``, ``collide [E]`` (bool), ``obstacle_active [K]``.
+    Geometry cached after every move (``refresh``): ``rel [2, E, N, W]`` = pos_e - pos_i per axis,
+    ``d2`` and ``dist [E, N, W]`` (squared) distances between entity e and agent i.
+    Contact pairs (unique (agent a, entity b) pairs that push) and touch pairs (that cost reward)
+    are precomputed index arrays, rebuilt (``set_pairs``) only at an episode boundary.
     """
 
     def __init__(
@@ -111,42 +121,56 @@ class BatchedWorld:
         silent: bool,
     ) -> None:
         W, N, L, K = num_worlds, n_agents, n_landmarks, n_obstacles
-        self.W, self.N, self.L, self.K, self.E = W, N, L, K, N + L + K
+        E = N + L + K
+        self.W, self.N, self.L, self.K, self.E = W, N, L, K, E
         self.dim_c = dim_c
         self.physics = physics
         self.silent = silent
         self.agents_collide = agents_collide
-        self.pos = np.zeros((W, self.E, 2))
-        self.vel = np.zeros((W, N, 2))
-        self.comm = np.zeros((W, N, dim_c))
+        self.Pp = np.zeros((2, E, W))
+        self.Vp = np.zeros((2, N, W))
+        self.Cp = np.zeros((dim_c, N, W))
+        self.pos = self.Pp.transpose(2, 1, 0)
+        self.vel = self.Vp.transpose(2, 1, 0)
+        self.comm = self.Cp.transpose(2, 1, 0)
         self.size = np.concatenate([np.full(N, agent_size), np.full(L, 0.05), np.full(K, 0.2)])
         self.mass = np.ones(N)
         self.collide = np.concatenate([np.full(N, agents_collide), np.zeros(L, bool), np.zeros(K, bool)])
         self.obstacle_active = np.zeros(K, bool)
         self.obstacle_penalty = 1.0
         self.obstacles_push_all = True
-        # Action-vector -> force map: u = a[:5] @ A (times sensitivity), so one matmul per step.
+        # Action vector -> force: u = sensitivity * sign * (a1 - a2, a3 - a4).
         A = np.zeros((5, 2))
         sign = 1.0 if physics.convention == "mpe" else -1.0
         A[1, 0], A[2, 0], A[3, 1], A[4, 1] = sign, -sign, sign, -sign
         self.act_to_force = A * physics.sensitivity
-        self._force = np.empty((W, N, 2))
-        self._tmp = np.empty((W, N, 2))
+        """``[5, 2]``: u_i = a_i[:5] @ act_to_force (for reference; the step uses the planar form)."""
+        # dv[k] = A_dt[k] @ a[:5] (dt folded in): one matmul maps every agent's action of every world.
+        self._A_dt = np.ascontiguousarray(self.act_to_force.T * physics.dt)  # [2, 5]
+        self._inv_mass = (1.0 / self.mass)[:, None]  # [N, 1]
+        self._unit_mass = bool(np.all(self.mass == 1.0))
+        self.rel = np.zeros((2, E, N, W))
+        self.d2 = np.zeros((E, N, W))
+        self.dist = np.zeros((E, N, W))
+        self._sq = np.zeros((2, E, N, W))
+        self._rel_flat = self.rel.reshape(2, E * N, W)
+        self.d2_flat = self.d2.reshape(E * N, W)
+        self._dist_flat = self.dist.reshape(E * N, W)
+        self._dv = np.zeros((2, N, W))
+        self._tmp = np.zeros((2, N, W))
         self.set_pairs()
 
     # -- configuration (episode boundaries only) -----------------------------------------------
-    def set_obstacles(
-        self, positions: np.ndarray, radius: float, penalty: float, push_all: bool
-    ) -> None:
+    def set_obstacles(self, positions: np.ndarray, radius: float, penalty: float, push_all: bool) -> None:
         """Activate the first ``len(positions)`` obstacle slots at ``positions [k, 2]`` in every world."""
         N, L, k = self.N, self.L, len(positions)
         if k > self.K:
             raise ValueError(f"n_obstacles must be <= {self.K} obstacle slots, got {k}")
         self.obstacle_active[:] = False
         self.obstacle_active[:k] = True
-        self.pos[:, N + L :, :] = 0.0
+        self.Pp[:, N + L :, :] = 0.0
         if k:
-            self.pos[:, N + L : N + L + k, :] = positions[None]
+            self.Pp[:, N + L : N + L + k, :] = np.asarray(positions, dtype=np.float64).T[:, :, None]
         self.size[N + L :] = radius
         self.obstacle_penalty = float(penalty)
         self.obstacles_push_all = bool(push_all)
@@ -154,94 +178,103 @@ class BatchedWorld:
         self.set_pairs()
 
     def set_pairs(self) -> None:
-        """Precompute the contact pair lists, difference and incidence matrices.
+        """Precompute the contact and touch pair lists.
 
-        Pairs: agent-agent (when agents collide) and agent-active-obstacle (always, for the contact
-        penalty; they push only when ``obstacles_push_all`` or the agents collide).
+        Push pairs: agent-agent (a < b) when agents collide; agent-active-obstacle when
+        ``obstacles_push_all`` or agents collide. Touch pairs (reward cost): agent-agent when agents
+        collide (cost 1 to each side), agent-active-obstacle always (the phase's contact penalty
+        to the agent).
         """
         N, L = self.N, self.L
-        ia, ib, push, pen_a, pen_b = [], [], [], [], []
-        if self.agents_collide:
-            for a in range(N):
-                for b in range(a + 1, N):
-                    ia.append(a), ib.append(b), push.append(1.0), pen_a.append(1.0), pen_b.append(1.0)
-        for a in range(N):
-            for k in np.flatnonzero(self.obstacle_active):
-                pushes = self.obstacles_push_all or self.agents_collide
-                ia.append(a), ib.append(N + L + int(k)), push.append(1.0 if pushes else 0.0)
-                pen_a.append(self.obstacle_penalty), pen_b.append(0.0)
-        P = len(ia)
-        self.P = P
-        self.pair_a = np.asarray(ia, dtype=np.int64)
-        self.pair_b = np.asarray(ib, dtype=np.int64)
-        self.pair_dmin = self.size[self.pair_a] + self.size[self.pair_b] if P else np.zeros(0)
-        # Force incidence [N, P]: +force on a, -force on b (b is an agent only in agent-agent pairs;
-        # obstacles are immovable, so they receive nothing).
-        inc = np.zeros((N, P))
-        touch = np.zeros((P, N))
-        for p in range(P):
-            inc[ia[p], p] = push[p]
-            touch[p, ia[p]] = pen_a[p]
-            if ib[p] < N:
-                inc[ib[p], p] = -push[p]
-                touch[p, ib[p]] = pen_b[p]
-        self.pair_inc = inc
-        self.pair_touch = touch
-        """``touch[p, i]``: reward cost for agent i when pair p is in contact (1 for another agent,
-        the phase's contact penalty for an obstacle)."""
-        self.delta = np.zeros((self.W, P, 2))
-        self.dist = np.ones((self.W, P))
-        self._pen = np.empty((self.W, P))
+        obstacles = [N + L + int(k) for k in np.flatnonzero(self.obstacle_active)]
+        aa = [(a, b) for a in range(N) for b in range(a + 1, N)] if self.agents_collide else []
+        ao = [(a, b) for a in range(N) for b in obstacles]
+        push = aa + (ao if (self.obstacles_push_all or self.agents_collide) else [])
+        touch = aa + ao
+        ph = self.physics
+        self.P = len(push)
+        # Flat row of (entity b, agent a) in the [E * N, W] geometry: rel there is pos_b - pos_a.
+        self._push_flat = np.asarray([b * N + a for a, b in push], dtype=np.int64)
+        self._push_dmin = np.asarray([self.size[a] + self.size[b] for a, b in push])[:, None]
+        # dv on agent a from pair (a, b) is -rel * mag * dt / m_a; on agent b it is the opposite.
+        inc = np.zeros((N, self.P))
+        for p, (a, b) in enumerate(push):
+            inc[a, p] = -ph.dt / self.mass[a]
+            if b < N:
+                inc[b, p] = ph.dt / self.mass[b]
+        self._push_inc = inc * (ph.contact_force * ph.contact_margin)
+        self.T = len(touch)
+        self._touch_flat = np.asarray([b * N + a for a, b in touch], dtype=np.int64)
+        self._touch_dmin = np.asarray([self.size[a] + self.size[b] for a, b in touch])[:, None]
+        cost = np.zeros((N, self.T))
+        for p, (a, b) in enumerate(touch):
+            if b < N:
+                cost[a, p] = cost[b, p] = 1.0
+            else:
+                cost[a, p] = self.obstacle_penalty
+        self._touch_cost = cost
+        self._touch_cost_total = cost.sum(axis=0)  # [T]: cost of pair p summed over both agents
         self.refresh()
 
     def refresh(self) -> None:
-        """Recompute the cached pair geometry from ``pos`` (after a reset or ``set_state``)."""
-        if self.P:
-            np.subtract(self.pos[:, self.pair_a], self.pos[:, self.pair_b], out=self.delta)
-            d2 = np.einsum("wpk,wpk->wp", self.delta, self.delta)
-            np.sqrt(d2, out=self.dist)
+        """Recompute the cached geometry ``rel``, ``d2``, ``dist`` from ``Pp`` (after any move)."""
+        P, N = self.Pp, self.N
+        np.subtract(P[:, :, None, :], P[:, None, :N, :], out=self.rel)
+        np.multiply(self.rel, self.rel, out=self._sq)
+        np.add(self._sq[0], self._sq[1], out=self.d2)
+        np.sqrt(self.d2, out=self.dist)
 
     # -- the step --------------------------------------------------------------------------------
     def step(self, move: np.ndarray, say: np.ndarray | None) -> None:
         """Advance all worlds one step.
 
-        move: float ``[W, N, 5]`` soft movement vectors; say: float ``[W, N, dim_c]`` or None.
-        Contact forces use the positions at the start of the step (cached pair geometry), as MPE.
+        move: float ``[W, N, >=5]`` soft movement vectors (entries 0..4 used); say: float
+        ``[W, N, dim_c]`` or None. Contact forces use the positions at the start of the step
+        (the cached geometry), as MPE.
         """
         ph = self.physics
-        f = self._force
-        np.matmul(move, self.act_to_force, out=f)
+        dv = self._dv
+        np.matmul(self._A_dt, move.T[:5].reshape(5, -1), out=dv.reshape(2, -1))
+        if not self._unit_mass:
+            dv *= self._inv_mass
         if self.P:
-            # Soft contact: F = c * delta/d * k*softplus((d_min - d)/k), summed per agent through the
-            # incidence matrix (one matmul instead of a scatter over pairs).
-            pen = self._pen
-            np.subtract(self.pair_dmin, self.dist, out=pen)
-            pen *= 1.0 / ph.contact_margin
-            np.logaddexp(0.0, pen, out=pen)
-            pen *= ph.contact_force * ph.contact_margin
-            pen /= self.dist
-            f += self.pair_inc @ (self.delta * pen[:, :, None])
-        N = self.N
-        vel, tmp = self.vel, self._tmp
-        ap = self.pos[:, :N]
+            # Soft contact over the precomputed pairs: |F| = c * k * softplus((d_min - d) / k),
+            # along pos_a - pos_b; summed per agent through the incidence matrix.
+            d = self._dist_flat[self._push_flat]  # [P, W]
+            mag = np.subtract(self._push_dmin, d)
+            mag *= 1.0 / ph.contact_margin
+            np.logaddexp(0.0, mag, out=mag)
+            mag /= d  # the constant c * k is folded into the incidence matrix
+            fp = self._rel_flat[:, self._push_flat]  # [2, P, W] = pos_b - pos_a
+            fp *= mag
+            dv += self._push_inc @ fp
+        Vp, Pa, tmp = self.Vp, self.Pp[:, : self.N], self._tmp
         if ph.convention == "mpe":
-            vel *= 1.0 - ph.damping
-            f *= ph.dt / self.mass[:, None]
-            vel += f
-            np.multiply(vel, ph.dt, out=tmp)
-            ap += tmp
+            # Semi-implicit Euler: damp, add the force, then move with the new velocity.
+            Vp *= 1.0 - ph.damping
+            Vp += dv
+            np.multiply(Vp, ph.dt, out=tmp)
+            Pa += tmp
         else:
-            np.multiply(vel, ph.dt, out=tmp)
-            ap += tmp
-            vel *= 1.0 - ph.damping
-            f *= ph.dt / self.mass[:, None]
-            vel += f
+            # mpe2 v3: move with the old velocity first.
+            np.multiply(Vp, ph.dt, out=tmp)
+            Pa += tmp
+            Vp *= 1.0 - ph.damping
+            Vp += dv
         if say is not None and not self.silent:
-            self.comm[...] = say
+            self.Cp[...] = say.T
         self.refresh()
 
     def touching(self) -> np.ndarray:
-        """Contact cost per agent, float64 ``[W, N]`` (other agents + penalty per touched obstacle)."""
-        if not self.P:
-            return np.zeros((self.W, self.N))
-        return (self.dist < self.pair_dmin).astype(np.float64) @ self.pair_touch
+        """Contact cost per agent, float64 ``[N, W]`` (other agents touching + penalty per touched obstacle)."""
+        if not self.T:
+            return np.zeros((self.N, self.W))
+        touch = self._dist_flat[self._touch_flat] < self._touch_dmin  # [T, W]
+        return self._touch_cost @ touch
+
+    def touching_total(self) -> np.ndarray:
+        """Contact cost summed over agents, float64 ``[W]`` (what the team reward subtracts)."""
+        if not self.T:
+            return np.zeros(self.W)
+        touch = self._dist_flat[self._touch_flat] < self._touch_dmin  # [T, W]
+        return self._touch_cost_total @ touch

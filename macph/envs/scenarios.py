@@ -3,10 +3,12 @@
 * ``navigation`` = MPE ``simple_spread`` (cooperative navigation).
 * ``communication`` = MPE ``simple_reference`` (cooperative communication).
 
-Observations are gathered from one float32 feature buffer per world and agent,
-``F [W, N, 4 + 2E + extra + 1]`` = ``vel(2) | pos(2) | pos_e - pos_i for every entity (2E) |
-scenario extras | 0``, with a precomputed index array per agent: one fancy-index gather yields the
-exact original observation order (the trailing zero column serves the always-zero entries).
+Observations are gathered from one float32 feature buffer with the world axis last,
+``F [C, N, W]`` with rows ``vel x, vel y | pos x, pos y | rel x (E rows) | rel y (E rows) |
+scenario extras | 0``, where ``rel[e, i] = pos_e - pos_i``. A precomputed row index then yields
+every agent's observation in the exact original order with one gather of contiguous rows (the
+trailing zero row serves the always-zero entries and absent obstacle slots), and one transposed
+copy gives the ``[W, N, obs_dim]`` result.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ class Scenario:
     silent: bool = True
     base_obs_dim: int
     n_extra: int = 0
-    """Scenario-specific columns of the feature buffer."""
+    """Scenario-specific rows of the feature buffer."""
 
     def make_world(self, num_worlds: int, n_obstacle_slots: int, physics) -> BatchedWorld:  # noqa: ANN001
         """A :class:`BatchedWorld` with this scenario's entities and ``n_obstacle_slots`` obstacle slots."""
@@ -56,52 +58,48 @@ class Scenario:
         W, N, E = world.W, world.N, world.E
         self.visible_slots = visible_slots
         self.obs_dim = self.base_obs_dim + 2 * visible_slots
-        self.c_rel = 4
-        self.c_extra = 4 + 2 * E
-        self.c_zero = self.c_extra + self.n_extra
-        self.F = np.zeros((W, N, self.c_zero + 1), dtype=np.float32)
-        self.rel = np.zeros((W, N, E, 2))
-        self._agent_rows = np.arange(N)[:, None]
+        self.r_rel = 4
+        self.r_extra = 4 + 2 * E
+        self.r_zero = self.r_extra + self.n_extra
+        self.C = self.r_zero + 1
+        self.F = np.zeros((self.C, N, W), dtype=np.float32)
+        self._F_flat = self.F.reshape(self.C * N, W)
+        self._F_rel = self.F[self.r_rel : self.r_extra].reshape(2, E, N, W)
         self.goal = np.zeros((W, N), dtype=np.int64)
         self.set_obstacle_view(world, False)
 
-    def rel_cols(self, e: int) -> list[int]:
-        """Feature columns of ``pos_e - pos_i``."""
-        return [self.c_rel + 2 * e, self.c_rel + 2 * e + 1]
+    def rel_rows(self, e: int, world: BatchedWorld) -> list[int]:
+        """Feature rows of ``pos_e - pos_i`` (x, y)."""
+        return [self.r_rel + e, self.r_rel + world.E + e]
 
-    def base_index(self, i: int, world: BatchedWorld) -> list[int]:
-        """Feature columns of agent i's observation in the original order (without obstacle slots)."""
+    def base_rows(self, i: int, world: BatchedWorld) -> list[int]:
+        """Feature rows of agent i's observation in the original order (without obstacle slots)."""
         raise NotImplementedError
 
     def set_obstacle_view(self, world: BatchedWorld, visible: bool) -> None:
         """Rebuild the gather index; obstacle slots show active obstacles only when ``visible``."""
         N, L = world.N, world.L
-        rows = []
+        flat = []
         for i in range(N):
-            idx = self.base_index(i, world)
+            rows = self.base_rows(i, world)
             for k in range(self.visible_slots):
                 if visible and world.obstacle_active[k]:
-                    idx += self.rel_cols(N + L + k)
+                    rows += self.rel_rows(N + L + k, world)
                 else:
-                    idx += [self.c_zero, self.c_zero]
-            rows.append(idx)
-        self.obs_index = np.asarray(rows, dtype=np.int64)
-        assert self.obs_index.shape == (N, self.obs_dim)
-
-    def _fill_features(self, world: BatchedWorld) -> None:
-        N = world.N
-        F = self.F
-        F[:, :, 0:2] = world.vel
-        F[:, :, 2:4] = world.pos[:, :N]
-        # rel[w, i, e] = pos[w, e] - pos[w, i], float64 (rewards read it), then cast into F.
-        np.subtract(world.pos[:, None, :, :], world.pos[:, :N, None, :], out=self.rel)
-        F[:, :, self.c_rel : self.c_extra] = self.rel.reshape(world.W, N, -1)
+                    rows += [self.r_zero, self.r_zero]
+            assert len(rows) == self.obs_dim
+            flat += [r * N + i for r in rows]
+        self.obs_index = np.asarray(flat, dtype=np.int64)
 
     def observe(self, world: BatchedWorld) -> np.ndarray:
         """Observations, float32 ``[W, N, obs_dim]`` (a fresh array)."""
-        self._fill_features(world)
+        F = self.F
+        F[0:2] = world.Vp
+        F[2:4] = world.Pp[:, : world.N]
+        self._F_rel[...] = world.rel
         self._fill_extra(world)
-        return self.F[:, self._agent_rows, self.obs_index]
+        rows = self._F_flat[self.obs_index]  # [N * obs_dim, W], contiguous rows
+        return np.ascontiguousarray(rows.T).reshape(world.W, world.N, self.obs_dim)
 
     def _fill_extra(self, world: BatchedWorld) -> None:
         pass
@@ -110,9 +108,22 @@ class Scenario:
         """Draw a new episode's initial state in every world."""
         raise NotImplementedError
 
+    def set_goals(self, world: BatchedWorld, goal: np.ndarray) -> None:
+        """Set the scenario's goals ``[W, N]`` (no-op for scenarios without goals)."""
+        self.goal[...] = goal
+
     def reward(self, world: BatchedWorld, convention: str, local_ratio: float) -> np.ndarray:
-        """Per-agent learning reward, float32 ``[W, N]``; call right after :meth:`observe`."""
+        """Per-agent learning reward, float32 ``[W, N]`` of the current (refreshed) state."""
         raise NotImplementedError
+
+    def _place(self, world: BatchedWorld, rng: CounterRNG) -> None:
+        # Agents and landmarks uniform in [-1, 1]^2, zero velocity and comm (MPE reset_world).
+        N, L, W = world.N, world.L, world.W
+        u = rng.uniform(-1.0, 1.0, 2 * (N + L)).reshape(W, N + L, 2)
+        world.pos[:, : N + L] = u
+        world.Vp[...] = 0.0
+        world.Cp[...] = 0.0
+        world.refresh()
 
 
 class Navigation(Scenario):
@@ -136,37 +147,32 @@ class Navigation(Scenario):
         self.act_heads = (5,)
         self.base_obs_dim = 6 * self.n_agents
 
-    def base_index(self, i: int, world: BatchedWorld) -> list[int]:
+    def base_rows(self, i: int, world: BatchedWorld) -> list[int]:
         N = world.N
-        idx = [0, 1, 2, 3]
+        rows = [0, 1, 2, 3]
         for l in range(world.L):
-            idx += self.rel_cols(N + l)
+            rows += self.rel_rows(N + l, world)
         others = [j for j in range(N) if j != i]
         for j in others:
-            idx += self.rel_cols(j)
-        idx += [self.c_zero] * (world.dim_c * len(others))
-        return idx
+            rows += self.rel_rows(j, world)
+        rows += [self.r_zero] * (world.dim_c * len(others))
+        return rows
 
     def reset(self, world: BatchedWorld, rng: CounterRNG) -> None:
-        N, L, W = world.N, world.L, world.W
-        u = rng.uniform(-1.0, 1.0, 2 * (N + L)).reshape(W, N + L, 2)
-        world.pos[:, : N + L] = u
-        world.vel[...] = 0.0
-        world.comm[...] = 0.0
-        world.refresh()
+        self._place(world, rng)
 
     def reward(self, world: BatchedWorld, convention: str, local_ratio: float) -> np.ndarray:
         N, L = world.N, world.L
-        r = self.rel[:, :, N : N + L]
-        d = np.sqrt(np.einsum("wnlk,wnlk->wnl", r, r))
-        glob = -d.min(axis=1).sum(axis=1)  # [W]: -sum_l min_a dist, the same for every agent
-        touch = world.touching()  # [W, N]: other agents touching i + obstacle contact penalty
+        g = world.dist[N : N + L].min(axis=1).sum(axis=0)  # [W]: sum_l min_a dist (= -global reward)
         out = np.empty((world.W, N), dtype=np.float32)
         if convention == "mpe":
-            # Team reward R = sum_i r_i with r_i = glob - touch_i, given to every agent.
-            out[...] = (N * glob - touch.sum(axis=1))[:, None]
+            # Team reward R = sum_i r_i with r_i = -g - touch_i, given to every agent.
+            g *= -N
+            if world.T:
+                g -= world.touching_total()  # other agents touching + obstacle penalty, summed over agents
+            out[...] = g[:, None]
         else:
-            out[...] = (1.0 - local_ratio) * glob[:, None] - local_ratio * touch
+            out.T[...] = (local_ratio - 1.0) * g - local_ratio * world.touching()
         return out
 
 
@@ -192,51 +198,50 @@ class Communication(Scenario):
         self.n_extra = 3 + self.dim_c
         self.partner = np.array([1, 0])
 
-    def base_index(self, i: int, world: BatchedWorld) -> list[int]:
-        idx = [0, 1]
+    def base_rows(self, i: int, world: BatchedWorld) -> list[int]:
+        rows = [0, 1]
         for l in range(world.L):
-            idx += self.rel_cols(world.N + l)
-        idx += list(range(self.c_extra, self.c_extra + self.n_extra))
-        return idx
+            rows += self.rel_rows(world.N + l, world)
+        rows += list(range(self.r_extra, self.r_extra + self.n_extra))
+        return rows
 
     def bind(self, world: BatchedWorld, visible_slots: int) -> None:
         super().bind(world, visible_slots)
-        W, N, E = world.W, world.N, world.E
-        # Flat row of rel[w, partner(i), goal entity of i] in rel.reshape(-1, 2), set at reset.
-        self._rel_base = (np.arange(W)[:, None] * N + self.partner[None, :]) * E + N
-        self._goal_rows = self._rel_base + self.goal
+        N = world.N
+        # Flat index of (goal landmark of i, partner of i) in the [E, N] geometry, set with the goals.
+        self._goal_base = (N * N + self.partner)[None, :]
+        self._goal_flat = self._goal_base + N * self.goal
+        self._worlds = np.arange(world.W)[:, None]
+        c0 = self.r_extra + 3
+        self._F_comm = self.F[c0 : c0 + self.dim_c]
 
     def set_goals(self, world: BatchedWorld, goal: np.ndarray) -> None:
         """Set ``goal [W, N]`` (landmark index agent i's partner must reach) and the colour features."""
         self.goal[...] = goal
-        self._goal_rows = self._rel_base + self.goal
-        self.F[:, :, self.c_extra : self.c_extra + 3] = LANDMARK_COLORS[self.goal]
+        self._goal_flat = self._goal_base + world.N * self.goal
+        self.F[self.r_extra : self.r_extra + 3] = LANDMARK_COLORS[self.goal].T  # [3, N, W]
 
     def reset(self, world: BatchedWorld, rng: CounterRNG) -> None:
-        N, L, W = world.N, world.L, world.W
-        self.set_goals(world, rng.integers(L, N))
-        u = rng.uniform(-1.0, 1.0, 2 * (N + L)).reshape(W, N + L, 2)
-        world.pos[:, : N + L] = u
-        world.vel[...] = 0.0
-        world.comm[...] = 0.0
-        world.refresh()
+        self.set_goals(world, rng.integers(world.L, world.N))
+        self._place(world, rng)
 
     def _fill_extra(self, world: BatchedWorld) -> None:
-        c0 = self.c_extra + 3
-        self.F[:, :, c0 : c0 + self.dim_c] = world.comm[:, self.partner]
+        self._F_comm[...] = world.Cp[:, self.partner]
 
     def reward(self, world: BatchedWorld, convention: str, local_ratio: float) -> np.ndarray:
-        g = self.rel.reshape(-1, 2)[self._goal_rows]  # [W, N, 2]: partner -> partner's goal
-        d2 = np.einsum("wnk,wnk->wn", g, g)
-        touch = world.touching()
+        # d2[w, i] = ||partner(i) - goal landmark of i||^2: the distance agent i is rewarded on.
+        d2 = world.d2_flat[self._goal_flat, self._worlds]  # [W, N]
         out = np.empty((world.W, world.N), dtype=np.float32)
         if convention == "mpe":
             # r_i = -||partner - partner's goal||^2 - obstacle cost; team reward R = sum_i r_i.
-            out[...] = -(d2.sum(axis=1) + touch.sum(axis=1))[:, None]
+            R = d2.sum(axis=1)
+            if world.T:
+                R += world.touching_total()
+            out[...] = -R[:, None]
         else:
             local = -np.sqrt(d2)
             glob = local.mean(axis=1, keepdims=True)
-            out[...] = (1.0 - local_ratio) * glob + local_ratio * local - local_ratio * touch
+            out[...] = (1.0 - local_ratio) * glob + local_ratio * local - local_ratio * world.touching().T
         return out
 
 

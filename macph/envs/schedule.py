@@ -56,6 +56,9 @@ class Phase:
             and self.contact_penalty >= 0
         ):
             raise _bad("Phase.contact_penalty", self.contact_penalty, "must be a finite number >= 0")
+        for name in ("visible", "obstacles_push_all"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise _bad(f"Phase.{name}", getattr(self, name), "must be a bool")
         if self.positions is not None:
             try:
                 arr = np.asarray(self.positions, dtype=np.float64).reshape(-1, 2)

@@ -8,8 +8,8 @@ import numpy as np
 
 from ..spec import EnvSpec
 from .core import CONVENTIONS, BatchedWorld, CounterRNG, PhysicsConfig
-from .scenarios import SCENARIOS, Communication, Scenario
-from .schedule import Schedule, paper_schedule
+from .scenarios import SCENARIOS, Scenario
+from .schedule import Phase, Schedule, paper_schedule
 
 __all__ = ["SCENARIO_NAMES", "WorldState", "VecEnv", "make_vec_env", "original_view"]
 
@@ -63,7 +63,9 @@ def original_view(team_return: np.ndarray | float, n_agents: int) -> np.ndarray 
 
 
 class VecEnv:
-    """W independent worlds of one scenario, stepped in lockstep.
+    """W independent worlds of one scenario, stepped in lockstep (build it with :func:`make_vec_env`).
+
+    The scenario instance is bound to this env's buffers; do not share it between envs.
 
     ``reset(episode)`` configures all worlds with the schedule's phase for that episode and draws
     new initial states (per-world random streams); ``step(act)`` advances every world one step.
@@ -110,7 +112,8 @@ class VecEnv:
         self.episode_length = int(episode_length)
         self.phase_index = -1
         self.episode = 0
-        self.t = 0
+        self.t = self.episode_length  # no episode running until the first reset
+        self._act_shape = (self.num_worlds, self.n_agents, self.act_dim)
         self._clip = convention == "pettingzoo"  # mpe2 wraps continuous envs in ClipOutOfBoundsWrapper
         self._configure_phase(0)
 
@@ -123,7 +126,7 @@ class VecEnv:
         self.phase_index = k
 
     @property
-    def phase(self):  # noqa: ANN201
+    def phase(self) -> Phase:
         """The :class:`~macph.envs.schedule.Phase` the worlds are in."""
         return self.schedule.phases[self.phase_index]
 
@@ -146,6 +149,8 @@ class VecEnv:
         """
         if self.t >= self.episode_length:
             raise RuntimeError("episode is over: call reset(episode) before step")
+        if act.shape != self._act_shape:
+            raise ValueError(f"act must have shape {self._act_shape}, got {act.shape}")
         if self._clip:
             act = np.clip(act, 0.0, 1.0)
         move = act[..., :5]
@@ -207,10 +212,7 @@ class VecEnv:
         )
         if act.any() and not np.all(act[: act.sum()]):
             raise ValueError(f"state.obstacle_active must fill slots from the first, got {act}")
-        if isinstance(self.scenario, Communication):
-            self.scenario.set_goals(w, np.asarray(state.goals, dtype=np.int64))
-        else:
-            self.scenario.goal[...] = state.goals
+        self.scenario.set_goals(w, np.asarray(state.goals, dtype=np.int64))
         self.scenario.set_obstacle_view(w, self.phase.visible)
         self.rng.counter[...] = state.rng_counter
         self.episode = int(state.episode)
@@ -220,6 +222,11 @@ class VecEnv:
     def observe(self) -> np.ndarray:
         """Current observations, float32 ``[W, N, obs_dim]``, without stepping."""
         return self.scenario.observe(self.world)
+
+    def evaluate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observations and rewards of the current state, without stepping (as ``step`` would report them)."""
+        obs = self.scenario.observe(self.world)
+        return obs, self.scenario.reward(self.world, self.convention, self.local_ratio)
 
 
 def make_vec_env(

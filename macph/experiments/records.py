@@ -14,11 +14,14 @@ A run directory (one configuration trained for R runs in lockstep) holds:
     episodes       int, required: planned episodes per run
     change_points  list[int], optional, default ``[]``: episodes at which the world changes
     eval_every     int, optional, default 500: cadence of the main learning curve
-    fine_every     int, optional, default 100: cadence of the zoomed curve / NS convergence
-    window         int, optional: window size M; default: the paper's for the context
-                   (40 navigation, 20 communication, 10 for the sensitivity figures)
-    seeds          list[int], optional: one seed per run (``len == runs`` when present)
-    experiment     str, optional: the protocol that produced it (``table2`` ... ``figure5``)
+    fine_every     int, optional: cadence of the zoomed curve / NS convergence and recovery;
+                   default: the largest divisor of eval_every that is <= eval_every / 5
+                   (100 for 500, the paper's ratio), 1 for eval_every < 5
+    window         int, optional: window size M; default: what write_report is given, else the
+                   paper's for the context (40 navigation, 20 communication, 10 for Figures 4-5)
+    seeds          list[int], optional: one seed per run (``len == runs``); when absent,
+                   ``meta.json``'s ``seeds`` is used
+    experiment     str, optional: the protocol that produced it (``table2`` ... ``fig5``)
     learner        mapping, optional: the resolved learner config; the report reads the
                    sweep keys ``learner.replay.recent`` (|T|), ``learner.apsn.sigma0`` (σ_0)
                    and ``learner.apsn.sigma_des`` (σ_des)
@@ -38,6 +41,7 @@ A run directory (one configuration trained for R runs in lockstep) holds:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import tempfile
@@ -54,7 +58,7 @@ __all__ = [
     "RETURNS_FILE",
     "META_FILE",
     "DEFAULT_EVAL_EVERY",
-    "DEFAULT_FINE_EVERY",
+    "default_fine_every",
     "RunRecord",
     "write_record",
     "write_returns",
@@ -66,7 +70,13 @@ CONFIG_FILE = "config.yaml"
 RETURNS_FILE = "returns.npy"
 META_FILE = "meta.json"
 DEFAULT_EVAL_EVERY = 500
-DEFAULT_FINE_EVERY = 100
+_FINE_RATIO = 5  # the paper: curves every 500 episodes, zoomed views every 100
+
+
+def default_fine_every(eval_every: int) -> int:
+    """Largest divisor of ``eval_every`` that is at most ``eval_every / 5`` (500 -> 100), else 1."""
+    return max((d for d in range(1, eval_every // _FINE_RATIO + 1) if eval_every % d == 0), default=1)
+
 _REQUIRED = ("preset", "scenario", "runs", "episodes")
 
 
@@ -119,7 +129,8 @@ class RunRecord:
 
     @property
     def fine_every(self) -> int:
-        return int(self.config.get("fine_every", DEFAULT_FINE_EVERY))
+        fine = self.config.get("fine_every")
+        return default_fine_every(self.eval_every) if fine is None else int(fine)
 
     @property
     def window(self) -> int | None:
@@ -129,7 +140,9 @@ class RunRecord:
 
     @property
     def seeds(self) -> tuple[int, ...]:
-        return tuple(int(s) for s in self.config.get("seeds") or ())
+        """Per-run seeds from the config, else from ``meta.json`` (the training loop records them there)."""
+        seeds = self.config.get("seeds") or self.meta.get("seeds") or ()
+        return tuple(int(s) for s in seeds)
 
     def get(self, dotted_key: str, default: Any = None) -> Any:
         """Nested config lookup, e.g. ``record.get("learner.replay.recent")``."""
@@ -142,7 +155,9 @@ class RunRecord:
 
 
 def _plain(value: Any) -> Any:
-    """Config value -> YAML-safe plain Python (numpy scalars, tuples, paths, dataclass-like dicts)."""
+    """Config value -> YAML-safe plain Python (dataclasses, numpy scalars/arrays, tuples, paths)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _plain(dataclasses.asdict(value))
     if isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

@@ -21,17 +21,20 @@ from typing import Any, Literal
 
 try:  # the buffers layer is written concurrently; the learner must import without it
     from macph.buffers import ReplayConfig
-except ImportError:  # pragma: no cover - only until macph.buffers lands
-    ReplayConfig = Any  # type: ignore[misc,assignment]
+except ImportError:  # pragma: no cover - only while macph.buffers does not export it yet
+    try:
+        from macph.buffers.config import ReplayConfig
+    except ImportError:
+        ReplayConfig = Any  # type: ignore[misc,assignment]
 
 __all__ = ["ApsnConfig", "LearnerConfig", "ReplayConfig"]
 
 
 def _default_replay() -> Any:
     """The default replay (uniform, MADDPG), resolved lazily from ``macph.buffers``."""
-    from macph.buffers import ReplayConfig as _RC  # noqa: PLC0415 - lazy on purpose
-
-    return _RC()
+    if ReplayConfig is Any:
+        raise ImportError("macph.buffers.ReplayConfig is not available: the buffers layer is missing")
+    return ReplayConfig()
 
 
 def _fail(cls: str, name: str, value: Any, rule: str) -> None:

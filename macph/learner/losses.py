@@ -79,25 +79,57 @@ def _split_heads(x: Tensor, heads: Sequence[int]) -> Sequence[Tensor]:
     return torch.split(x, list(heads), dim=-1)
 
 
+_SMALL = 4096  # elements below which one torch.softmax call beats the hand-written kernel sequence
+
+
+def _softmax_last(x: Tensor, scale: Tensor | None = None) -> Tensor:
+    """``softmax(x)`` over the last axis, optionally of ``x − log(scale)`` (i.e. ``∝ exp(x) / scale``).
+
+    Hand-written because ``torch.softmax`` over a tiny last axis (5 or 10 actions) is several times
+    slower on CPU than these few vectorised ops. The max is detached: softmax is shift invariant, so
+    its gradient through the max is exactly zero and need not be computed. In-place ops are used only
+    when no gradient is needed. Small inputs (acting: a few rows) use ``torch.softmax``, one kernel
+    launch, since there per-op overhead, not arithmetic, is the cost.
+    """
+    if x.numel() <= _SMALL:
+        return torch.softmax(x if scale is None else x - torch.log(scale), dim=-1)
+    m = x.detach().amax(dim=-1, keepdim=True)
+    if x.requires_grad:
+        e = torch.exp(x - m)
+        if scale is not None:
+            e = e / scale
+        return e / e.sum(dim=-1, keepdim=True)
+    e = torch.sub(x, m).exp_()
+    if scale is not None:
+        e.div_(scale)
+    return e.div_(e.sum(dim=-1, keepdim=True))
+
+
 def head_softmax(logits: Tensor, heads: Sequence[int]) -> Tensor:
     """Softmax over each action head separately (the original's ``mode()``), same shape as ``logits``."""
     parts = _split_heads(logits, heads)
     if len(parts) == 1:
-        return torch.softmax(logits, dim=-1)
-    return torch.cat([torch.softmax(p, dim=-1) for p in parts], dim=-1)
+        return _softmax_last(logits)
+    return torch.cat([_softmax_last(p) for p in parts], dim=-1)
 
 
 def gumbel_softmax(logits: Tensor, heads: Sequence[int], u: Tensor) -> Tensor:
     """Soft Gumbel-softmax sample per head, temperature 1, as the original MADDPG.
 
     ``softmax(logits − log(−log u))`` on each head, ``u ~ U[0, 1)`` of the logits' shape (given, so this
-    stays a pure function). ``u`` is clamped below at 1e-20 so that an exact 0 from the generator cannot
-    produce an infinite Gumbel value (a change only for ``u < 1e-20``). No straight-through, no hard
-    one-hot: the soft vector is what is acted with, stored and fed to the critics.
+    stays a pure function). Computed as ``exp(logits − max) / (−log u)``, normalised per head, which is
+    the same value without the double log; an exact ``u = 0`` gives that entry weight 0, which is also
+    the original's value (its logit becomes −∞). No straight-through, no hard one-hot: the soft vector is
+    what is acted with, stored and fed to the critics.
     """
     _check_same_shape(logits, u, "gumbel_softmax(logits, u)")
-    g = torch.log(-torch.log(u.clamp(min=1e-20)))
-    return head_softmax(logits - g, heads)
+    e = torch.log(u).neg_()  # −log u ~ Exp(1); no gradient flows into u
+    if len(heads) == 1:
+        _split_heads(logits, heads)
+        return _softmax_last(logits, e)
+    parts = _split_heads(logits, heads)
+    scales = torch.split(e, list(heads), dim=-1)
+    return torch.cat([_softmax_last(p, s) for p, s in zip(parts, scales)], dim=-1)
 
 
 def add_target_noise(a: Tensor, std: float, clip: float, generator: torch.Generator | None = None) -> Tensor:

@@ -3,7 +3,7 @@
 A group is one network of one (critic copy, run, agent): G = C·R·N, laid out ``[C, R, N]`` row-major
 (C = 1 for actors and single critics, 2 for twin critics). Layer ``l`` is a weight ``[G, fan_in,
 fan_out]`` and a bias ``[G, 1, fan_out]``; a forward pass over ``x [G, rows, fan_in]`` is one
-``torch.baddbmm`` per layer, so all networks of all runs cost a handful of kernel launches instead of
+batched matmul per layer, so all networks of all runs cost a handful of kernel launches instead of
 G·layers small matmuls (small MLPs on a CPU are dominated by per-operation overhead).
 
 The forward pass is a pure function of a parameter list, so the same code evaluates clean parameters,
@@ -66,19 +66,41 @@ def init_mlp(sizes: Sequence[int], lead: tuple[int, int, int], generators: Seque
     return params
 
 
-def mlp_forward(params: Sequence[Tensor], x: Tensor) -> Tensor:
+def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor]) -> Tensor:
     """Forward pass of G stacked MLPs: ``x [G, rows, fan_in] -> [G, rows, out]``.
 
-    ReLU after every layer but the last (linear output: logits for actors, Q for critics).
-    The ReLU is applied in place: ``baddbmm``'s backward does not need its own output, and ReLU's
-    backward only needs the result, so this is autograd-safe and saves an allocation per layer.
+    ``x`` may also be a sequence of parts ``[G, rows, d_k]`` with ``Σ d_k = fan_in`` (e.g. a critic's
+    observations and actions): the first layer then multiplies each part by its block of rows of
+    ``W_0`` and accumulates, which equals the product with the concatenated input but never builds
+    it (no copy of the inputs, and autograd computes input gradients only for parts that need them).
+
+    ReLU after every layer but the last (linear output: logits for actors, Q for critics). Each layer
+    is ``bmm`` then an in-place broadcast bias add and ReLU: on CPU this is faster than ``baddbmm``
+    (which first copies the broadcast bias into the output), except for a few rows (acting), where
+    one fused call is cheaper. In place is autograd-safe: ``bmm``'s backward needs its inputs, not
+    its output, and ReLU's backward needs only its result.
     """
-    h = x
     n = len(params) // 2
-    for l in range(n):  # a loop over layers, not over groups
-        h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
-        if l < n - 1:
-            h = torch.relu_(h)
+    parts = (x,) if isinstance(x, Tensor) else tuple(x)
+    W0, b0 = params[0], params[1]
+    if len(parts) == 1 and parts[0].shape[1] <= 64:
+        h = torch.baddbmm(b0, parts[0], W0)
+    else:
+        h, off = None, 0
+        for part in parts:  # at most two parts (observations, actions)
+            w = W0[:, off : off + part.shape[-1]]
+            h = torch.bmm(part, w) if h is None else h.baddbmm_(part, w)
+            off += part.shape[-1]
+        if off != W0.shape[1]:
+            raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
+        h = h.add_(b0)
+    small = h.shape[1] <= 64
+    for l in range(1, n):  # a loop over layers, not over groups
+        h = torch.relu_(h)
+        if small:
+            h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
+        else:
+            h = torch.bmm(h, params[2 * l]).add_(params[2 * l + 1])
     return h
 
 

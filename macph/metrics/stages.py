@@ -68,11 +68,10 @@ def stage_bounds(change_points: Sequence[int], episodes: int) -> list[tuple[int,
     return list(zip(edges[:-1], edges[1:]))
 
 
-def _block_range(start: int, stop: int, every: int, what: str) -> tuple[int, int]:
-    # Windows must fall on block edges, otherwise a point would straddle two stages or the window edge.
-    if start % every or stop % every:
-        raise ValueError(f"{what} [{start}, {stop}) is not aligned to blocks of {every} episodes")
-    return start // every, stop // every
+def _blocks_of(n: int, every: int, what: str) -> int:
+    if n % every:
+        raise ValueError(f"{what} of {n} episodes is not a whole number of blocks of {every}")
+    return n // every
 
 
 def stage_metrics(
@@ -85,10 +84,15 @@ def stage_metrics(
 ) -> list[StageMetrics]:
     """Per-stage final-window metrics of a non-stationary run (Tables 4 and 5).
 
+    Each stage's window ``[stop − window_episodes, stop)`` is cut into blocks counted from the
+    window's start, so the change points need not be multiples of ``every`` (with the paper's
+    numbers they are, and the blocks coincide with the global curve's).
+
     Args:
         returns: ``[R, E]`` team return per run per episode; E is the total number of episodes.
         change_points: episodes at which the world changes (strictly increasing, inside ``(0, E)``).
-        window_episodes: length of each stage's final window in episodes (M·500 in the paper).
+        window_episodes: length of each stage's final window in episodes (M·500 in the paper); a
+            multiple of ``every`` and of ``fine_every``.
         every: cadence of the curve that the mean and std are read on (500).
         fine_every: cadence of the curve that convergence is read on (100).
         ddof: degrees of freedom of the std (1 = Eq. 21's ``1/(M−1)``).
@@ -97,16 +101,18 @@ def stage_metrics(
         One :class:`StageMetrics` per stage, in order.
 
     Raises:
-        ValueError: if a window is longer than its stage, or stage/window edges are not multiples of
-            ``every`` and ``fine_every``, or the window holds too few points for the std.
+        ValueError: if a window is longer than its stage or not a whole number of blocks, or holds
+            too few points for the std.
     """
     arr = np.asarray(returns, dtype=np.float64)
     if arr.ndim != 2:
         raise ValueError(f"returns must be [runs, episodes], got shape {arr.shape}")
     if window_episodes < 1:
         raise ValueError(f"window_episodes must be >= 1, got {window_episodes}")
-    coarse = eval_points(arr, every).mean(axis=0)
-    fine = eval_points(arr, fine_every).mean(axis=0)
+    points = _blocks_of(window_episodes, every, "the stage window")
+    _blocks_of(window_episodes, fine_every, "the stage window")
+    if points <= ddof:
+        raise ValueError(f"the stage window holds {points} points of {every}, too few for ddof={ddof}")
     out: list[StageMetrics] = []
     for i, (start, stop) in enumerate(stage_bounds(change_points, arr.shape[1])):
         if window_episodes > stop - start:
@@ -114,26 +120,20 @@ def stage_metrics(
                 f"stage {i} [{start}, {stop}) is shorter than the window of {window_episodes} episodes"
             )
         w0 = stop - window_episodes
-        a, b = _block_range(w0, stop, every, f"window of stage {i}")
-        fa, fb = _block_range(w0, stop, fine_every, f"window of stage {i}")
-        if b - a <= ddof:
-            raise ValueError(f"window of stage {i} holds {b - a} points, too few for ddof={ddof}")
-        win = coarse[a:b]
-        mean = float(win.mean())
-        fine_win = fine[fa:fb]
-        # Same episodes, equal-sized blocks: the fine window's mean equals `mean` up to rounding.
+        win = eval_points(arr[:, w0:stop], every).mean(axis=0)
+        fine_win = eval_points(arr[:, w0:stop], fine_every).mean(axis=0)
+        # Same episodes, equal-sized blocks: the fine window's mean equals the coarse one up to rounding.
         target = float(fine_win.mean())
         hit = fine_win >= target - _REL_TOL * max(1.0, abs(target))
-        k = fa + int(np.argmax(hit))
         out.append(
             StageMetrics(
                 stage=i,
                 start=start,
                 stop=stop,
                 window_start=w0,
-                mean=mean,
+                mean=float(win.mean()),
                 std=float(np.std(win, ddof=ddof)),
-                converged_episode=point_end_episode(k, fine_every),
+                converged_episode=point_end_episode(int(np.argmax(hit)), fine_every, w0),
             )
         )
     return out

@@ -111,7 +111,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, phase: int | None = N
 
 def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_index: int = 0) -> list[Path]:
     """GIFs of one greedy episode per phase of a run's checkpoint (``episode-phase<k>.gif``)."""
-    from macph.envs.render import render_frames, save_gif
+    from macph.envs.render import render_world, save_gif
 
     trainer = load_trainer(run_dir)
     cfg = trainer.cfg
@@ -124,11 +124,10 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
         ep, _ = _phase_episode(cfg, ph, 0)
         env = make_env(cfg, num_worlds=cfg.runs, seed=seed)
         obs = env.reset(ep)
-        states = [env.get_state()]
+        frames = [render_world(env, world=run_index)]
         for _ in range(cfg.episode_length):
             obs, _, _ = env.step(trainer.learner.act(obs, explore=False))
-            states.append(env.get_state())
-        frames = render_frames(env, states, world=run_index)
+            frames.append(render_world(env, world=run_index))
         path = out_dir / f"episode-phase{ph}.gif"
         save_gif(frames, path)
         paths.append(path)

@@ -36,6 +36,7 @@ import macph
 from macph.buffers import make_buffer
 from macph.configs import ConfigError, to_dict
 from macph.envs import make_vec_env
+from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
 from macph.training.config import TrainConfig, dump_config, load_config, replace
@@ -70,7 +71,8 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     if cfg.base_scenario == "navigation":
         kwargs["n_agents"] = cfg.n_agents
     if cfg.non_stationary:
-        kwargs["change_points"] = cfg.resolved_change_points
+        paper = paper_schedule(cfg.scenario, seed=0)
+        kwargs["schedule"] = Schedule(cfg.resolved_change_points, paper.phases, paper.seed)
     return make_vec_env(
         cfg.scenario,
         num_worlds=cfg.runs if num_worlds is None else num_worlds,

@@ -78,10 +78,20 @@ def test_stage_metrics_errors() -> None:
     ret = _staircase()
     with pytest.raises(ValueError, match="shorter than the window"):
         stage_metrics(ret, [8, 16], window_episodes=9, every=1, fine_every=1)
-    with pytest.raises(ValueError, match="aligned"):
+    with pytest.raises(ValueError, match="whole number of blocks"):
         stage_metrics(ret, [8, 16], window_episodes=4, every=3, fine_every=1)
     with pytest.raises(ValueError, match="too few"):
         stage_metrics(ret, [8, 16], window_episodes=4, every=4, fine_every=1)
+
+
+def test_stage_metrics_change_points_off_the_block_grid() -> None:
+    # Change at 7 (not a multiple of every=2): stage 0 = [0, 7), window [3, 7) -> blocks [3,5), [5,7).
+    # avg: episodes 0-2 = -9, 3-4 = -6, 5-6 = -4, then stage 1 (7-13) flat -1.
+    # stage 0: coarse [-6, -4] -> mean -5; fine (every 1) [-6,-6,-4,-4] -> first >= -5 is episode 5 -> 6.
+    avg = np.array([-9, -9, -9, -6, -6, -4, -4] + [-1] * 7, dtype=np.float64)
+    s0, s1 = stage_metrics(avg[None, :], [7], window_episodes=4, every=2, fine_every=1)
+    assert (s0.window_start, s0.mean, s0.converged_episode) == (3, pytest.approx(-5.0), 6)
+    assert (s1.window_start, s1.mean, s1.converged_episode) == (10, pytest.approx(-1.0), 11)
 
 
 def test_performance_change_rate_matches_paper_rows() -> None:

@@ -1,0 +1,149 @@
+"""Milliseconds per batched learner update, for every preset, at R = 1 and R = 5 runs.
+
+Navigation shapes (N = 3, obs 18, one 5-way head), B = 1024, real buffers from ``macph.buffers``
+filled with random transitions to capacity 50,000; the timed update includes ``buffer.sample`` and
+``buffer.update_priorities``.
+
+Besides wall time, the script counts the update's floating-point operations in matrix products
+(``torch.utils.flop_counter`` over one update: forward and backward bmm/baddbmm, which is > 95 % of
+the arithmetic; elementwise work is not counted) and divides them by this machine's measured
+``torch.baddbmm`` rate on the update's own layer shapes. ``ideal ms`` is what the update would take if
+it ran only its matmuls at that rate; ``eff`` = ideal / measured says how much of the time goes into
+the arithmetic (the rest: elementwise ops, gathers in sampling, sum-tree work, Python and dispatch).
+
+Usage: ``python bench/update_speed.py [--threads T] [--iters K] [--presets a,b] [--runs 1,5]``.
+Target (DESIGN.md): MACPH update at R = 5 <= 60 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from macph.learner import PRESETS, Learner, make_preset  # noqa: E402
+from macph.spec import EnvSpec  # noqa: E402
+
+SPEC = EnvSpec(n_agents=3, obs_dim=18, act_heads=(5,))
+CAPACITY = 50_000
+B = 1024
+
+
+def make_filled_buffer(replay_cfg, R: int, seed: int = 0):
+    from macph.buffers.replay import make_buffer
+
+    buf = make_buffer(replay_cfg, R, SPEC.n_agents, SPEC.obs_dim, SPEC.act_dim, seed)
+    rng = np.random.default_rng(seed)
+    N, od, ad = SPEC.n_agents, SPEC.obs_dim, SPEC.act_dim
+    chunk = 1000
+    for start in range(0, CAPACITY, chunk):
+        obs = rng.standard_normal((chunk, R, N, od), dtype=np.float32)
+        act = rng.dirichlet(np.ones(ad), size=(chunk, R, N)).astype(np.float32)
+        rew = rng.standard_normal((chunk, R, N), dtype=np.float32)
+        nxt = rng.standard_normal((chunk, R, N, od), dtype=np.float32)
+        done = np.zeros((R, N), np.float32)
+        for k in range(chunk):
+            buf.add(obs[k], act[k], rew[k], nxt[k], done)
+    return buf
+
+
+def matmul_rate(R: int, reps: int = 30) -> float:
+    """GFLOP/s of torch.baddbmm on the update's layer shapes (G = R·N groups), flop-weighted mix."""
+    G = R * SPEC.n_agents
+    shapes = [  # (rows, fan_in, fan_out)
+        (B, 69, 64), (B, 64, 64), (B, 64, 1),  # critic on [obs, act]
+        (3 * B, 18, 64), (3 * B, 64, 64), (3 * B, 64, 5),  # target actors on every batch's next obs
+        (B, 18, 64), (B, 64, 5),  # actor
+    ]
+    total_flops, total_t = 0.0, 0.0
+    for rows, fi, fo in shapes:
+        x, w, b = torch.randn(G, rows, fi), torch.randn(G, fi, fo), torch.randn(G, 1, fo)
+        for _ in range(3):
+            torch.baddbmm(b, x, w)
+        t = time.perf_counter()
+        for _ in range(reps):
+            torch.baddbmm(b, x, w)
+        total_t += time.perf_counter() - t
+        total_flops += 2.0 * G * rows * fi * fo * reps
+    return total_flops / total_t / 1e9
+
+
+def update_flops(learner: Learner, buf) -> float:
+    """Matmul FLOPs of one update, averaged over a policy-delay cycle (MATD3 steps its actors every 2nd)."""
+    k = learner.cfg.policy_delay
+    with FlopCounterMode(display=False) as fc:
+        for _ in range(k):
+            learner.update(buf, 0.5)
+    return float(fc.get_total_flops()) / k
+
+
+def bench(name: str, R: int, buffers: dict, iters: int) -> dict:
+    cfg = make_preset(name, replay={"capacity": CAPACITY})
+    key = (cfg.replay.kind, R)
+    if key not in buffers:
+        buffers[key] = make_filled_buffer(cfg.replay, R)
+    buf = buffers[key]
+    learner = Learner(cfg, SPEC, R, seed=0)
+    for _ in range(3):  # warm-up (allocator, priorities away from their initial max)
+        learner.update(buf, 0.5)
+    flops = update_flops(learner, buf)
+    times = []
+    for _ in range(iters * cfg.policy_delay):  # whole policy-delay cycles
+        t = time.perf_counter()
+        learner.update(buf, 0.5)
+        times.append(time.perf_counter() - t)
+    # the buffer's share: sample + priority update alone
+    bt = []
+    for _ in range(max(3, iters // 2)):
+        t = time.perf_counter()
+        b = buf.sample(B, 0.5)
+        buf.update_priorities(b.indices, torch.rand(b.indices.shape))
+        bt.append(time.perf_counter() - t)
+    return {
+        "median_ms": 1e3 * statistics.median(times),
+        "min_ms": 1e3 * min(times),
+        "buffer_ms": 1e3 * statistics.median(bt),
+        "gflop": flops / 1e9,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: torch's default)")
+    ap.add_argument("--iters", type=int, default=15)
+    ap.add_argument("--presets", default=",".join(PRESETS))
+    ap.add_argument("--runs", default="1,5")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    runs = [int(r) for r in args.runs.split(",")]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {platform.processor() or platform.machine()}")
+    print(f"N=3 obs=18 act=5 B={B} capacity={CAPACITY}; update includes sample + update_priorities\n")
+    rates = {R: matmul_rate(R) for R in runs}
+    for R in runs:
+        print(f"measured baddbmm rate at R={R}: {rates[R]:.1f} GFLOP/s")
+    print()
+    print(f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}")
+    buffers: dict = {}
+    for name in args.presets.split(","):
+        for R in runs:
+            r = bench(name, R, buffers, args.iters)
+            ideal = r["gflop"] / rates[R] * 1e3
+            print(
+                f"{name:<10} {R:>2} {r['median_ms']:>10.1f} {r['min_ms']:>8.1f} {r['buffer_ms']:>10.1f} "
+                f"{r['gflop']:>7.2f} {ideal:>9.1f} {ideal / r['median_ms']:>5.0%}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

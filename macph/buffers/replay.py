@@ -1,0 +1,534 @@
+"""Replay buffers batched over runs: uniform (MADDPG), prioritised (PER) and composite (CERB).
+
+Storage
+    One FIFO ring per run holds the *joint* transition of all N agents, stored once: MADDPG keeps one
+    buffer per agent, but those grow in lockstep and are always indexed with the same index list, so
+    one joint ring is equivalent. The ring is a single float32 array ``[capacity, R, F]`` (slot-major,
+    so the filled part ``[:len]`` is one contiguous block that ``state_dict`` can hand out without a
+    copy) whose F = N * (2 * obs_dim + act_dim + 2) columns are, in order::
+
+        obs [N * obs_dim] | act [N * act_dim] | next_obs [N * obs_dim] | rew [N] | done [N]
+
+    It is allocated with ``np.zeros`` (fresh, lazily mapped zero pages: untouched capacity costs no
+    memory; ``torch.zeros`` would write every page up front) and shared with a torch view.
+
+Sampling
+    Every (run r, learning agent i) pair draws its own B slots (MADDPG: each agent's update draws
+    its own ``make_index``), then the joint obs/act/next_obs of all agents and the learning agent's
+    rew/done are gathered at those slots. Prioritised and composite buffers keep one sum-tree per
+    (run, agent) pair, T = R * N trees in row ``r * N + i``, because each agent learns from its own
+    TD errors and so has its own priorities.
+
+Run independence
+    Each buffer owns one numpy ``Generator`` (PCG64), seeded from ``SeedSequence(seed,
+    spawn_key=(0x5245504C,))`` so that the stream differs from anything else seeded with the same
+    integer. Every ``sample`` call draws a block of uniforms whose shape depends only on (R, N, B),
+    never on the data: ``[R, N, B]`` for uniform, ``[R * N, B]`` (or ``[R * N, B - recent]``) for
+    the sum-trees. Run r always receives the same rows of that block, and turns them into slots
+    using only its own size and its own trees. So run r's batches are a function of (seed, R, N, the
+    sequence of batch sizes, run r's own data and priorities): changing another run's data or
+    priorities leaves them unchanged, bit for bit. Across runs the draws are disjoint parts of one
+    PCG64 stream, i.e. statistically independent.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+import torch
+
+from .batch import Batch
+from .config import ReplayConfig
+from .sumtree import SumTree
+
+__all__ = [
+    "ReplayBuffer",
+    "UniformReplay",
+    "PrioritisedReplay",
+    "CompositeReplay",
+    "make_buffer",
+]
+
+ArrayLike = np.ndarray | torch.Tensor
+
+_STREAM_KEY = 0x5245504C  # "REPL": keys the replay RNG stream apart from others using the same seed
+
+
+def _to_numpy(x: Any) -> np.ndarray:
+    """A numpy view/copy of ``x`` (numpy, torch on any device, or nested lists)."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().numpy()
+    return np.asarray(x)
+
+
+class ReplayBuffer(ABC):
+    """The contract every replay buffer meets (``docs/CONTRACTS.md``, buffers -> learner).
+
+    Args:
+        num_runs: R, independent runs stored side by side.
+        n_agents: N agents per run.
+        obs_dim: observation size per agent.
+        act_dim: action size per agent.
+        capacity: transitions kept per run (FIFO ring).
+        seed: seeds this buffer's sampling generator (see the module docstring).
+    """
+
+    kind: str = ""
+
+    def __init__(
+        self, num_runs: int, n_agents: int, obs_dim: int, act_dim: int, capacity: int, seed: int
+    ) -> None:
+        for name, value in (
+            ("num_runs", num_runs),
+            ("n_agents", n_agents),
+            ("obs_dim", obs_dim),
+            ("act_dim", act_dim),
+            ("capacity", capacity),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+        self.num_runs, self.n_agents = int(num_runs), int(n_agents)
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.capacity = int(capacity)
+        self.seed = int(seed)
+
+        R, N, od, ad = self.num_runs, self.n_agents, self.obs_dim, self.act_dim
+        # Column layout of one stored joint transition (see the module docstring).
+        o0 = 0
+        a0 = o0 + N * od
+        n0 = a0 + N * ad
+        r0 = n0 + N * od
+        d0 = r0 + N
+        self.row_width = d0 + N
+        self._cols = {
+            "obs": (slice(o0, a0), (R, N, od)),
+            "act": (slice(a0, n0), (R, N, ad)),
+            "next_obs": (slice(n0, r0), (R, N, od)),
+            "rew": (slice(r0, d0), (R, N)),
+            "done": (slice(d0, self.row_width), (R, N)),
+        }
+        self._np = np.zeros((self.capacity, R, self.row_width), dtype=np.float32)
+        self._data = torch.from_numpy(self._np)  # shares memory with self._np
+        self._ptr = 0  # next slot to write (the same in every run: runs add in lockstep)
+        self._size = 0
+        self._rng = np.random.Generator(
+            np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(_STREAM_KEY,)))
+        )
+
+    # ------------------------------------------------------------------ size and memory
+    def __len__(self) -> int:
+        """Transitions stored per run (the same for every run)."""
+        return self._size
+
+    @property
+    def bytes_per_transition(self) -> int:
+        """Bytes of storage per stored joint transition of one run (all agents), trees included."""
+        return self.row_width * 4 + self._tree_bytes_per_slot_per_run()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes reserved by storage and trees at full capacity (pages are mapped as they fill)."""
+        return self.capacity * self.num_runs * self.bytes_per_transition
+
+    def _tree_bytes_per_slot_per_run(self) -> int:
+        return 0
+
+    # ------------------------------------------------------------------ writing
+    def add(
+        self,
+        obs: ArrayLike,
+        act: ArrayLike,
+        rew: ArrayLike,
+        next_obs: ArrayLike,
+        done: ArrayLike,
+    ) -> None:
+        """Store one joint transition per run, overwriting the oldest when full.
+
+        Args:
+            obs: ``[R, N, obs_dim]``; act: ``[R, N, act_dim]``; rew: ``[R, N]``;
+            next_obs: ``[R, N, obs_dim]``; done: ``[R, N]`` (bool or float). numpy or torch.
+        """
+        slot = self._ptr
+        row = self._np[slot]  # [R, F] view into the ring
+        for name, x in (("obs", obs), ("act", act), ("rew", rew), ("next_obs", next_obs), ("done", done)):
+            cols, shape = self._cols[name]
+            a = _to_numpy(x)
+            if a.shape != shape:
+                raise ValueError(f"add: {name} must have shape {list(shape)}, got {list(a.shape)}")
+            row[:, cols] = a.reshape(self.num_runs, -1)
+        self._ptr = (slot + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+        self._on_add()
+
+    def _on_add(self) -> None:
+        """Hook for priority bookkeeping after a slot was written."""
+
+    # ------------------------------------------------------------------ sampling
+    def sample(self, batch_size: int, beta: float) -> Batch:
+        """One minibatch of ``batch_size`` transitions per (run, learning agent) pair.
+
+        Args:
+            batch_size: B, transitions per (run, agent).
+            beta: importance-sampling exponent in [0, 1] (ignored by uniform replay).
+
+        Returns:
+            A ``Batch`` (shapes in ``batch.py``); weights are ones for uniform replay.
+
+        Raises:
+            ValueError: if fewer than ``batch_size`` transitions are stored, or for a bad argument.
+        """
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size <= 0:
+            raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {beta}")
+        if self._size < batch_size:
+            raise ValueError(
+                f"cannot sample a batch of {batch_size}: the buffer holds {self._size} transitions "
+                f"per run; wait until len(buffer) >= batch_size"
+            )
+        self._check_batch_size(int(batch_size))
+        indices, weights = self._draw(int(batch_size), float(beta))
+        return self._gather(indices, weights)
+
+    def _check_batch_size(self, batch_size: int) -> None:
+        """Kind-specific batch-size checks."""
+
+    @abstractmethod
+    def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        """Slots ``[R, N, B]`` int64 and IS weights ``[R, N, B]`` float for one batch."""
+
+    def _gather(self, indices: np.ndarray, weights: np.ndarray) -> Batch:
+        """Gather the joint transitions at ``indices [R, N, B]`` into a ``Batch``."""
+        R, N, B = indices.shape
+        F = self.row_width
+        # Row (slot s, run r) of the [capacity * R, F] view is s * R + r.
+        rows = (indices * R + np.arange(R, dtype=np.int64)[:, None, None]).reshape(-1)
+        rows_t = torch.from_numpy(rows)
+        table = self._data.view(self.capacity * R, F)
+
+        def joint(name: str, *feat: int) -> torch.Tensor:
+            # index_select from the column block (a strided view) writes a contiguous result
+            # directly: cheaper than gathering whole rows and copying the blocks out again.
+            return table[:, self._cols[name][0]].index_select(0, rows_t).view(R, N, B, N, *feat)
+
+        def own(name: str) -> torch.Tensor:
+            # The learning agent's own scalar: element (row, column start + i) of the flat storage.
+            col = self._cols[name][0].start + np.arange(N, dtype=np.int64)[None, :, None]
+            return self._data.view(-1).take(torch.from_numpy((rows.reshape(R, N, B) * F + col).reshape(-1))).view(R, N, B)
+
+        return Batch(
+            obs=joint("obs", self.obs_dim),
+            act=joint("act", self.act_dim),
+            rew=own("rew"),
+            next_obs=joint("next_obs", self.obs_dim),
+            done=own("done"),
+            weights=torch.from_numpy(np.ascontiguousarray(weights, dtype=np.float32)),
+            indices=torch.from_numpy(np.ascontiguousarray(indices, dtype=np.int64)),
+        )
+
+    # ------------------------------------------------------------------ priorities
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+        """Set new priorities from absolute TD errors (``[R, N, B]`` each; no-op for uniform)."""
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: filled storage, pointer, size, RNG (and trees).
+
+        ``data`` is the filled part ``[len, R, F]`` and shares memory with the buffer (as
+        ``nn.Module.state_dict`` shares parameters): save it before adding more. All values are
+        tensors or plain Python objects, so ``torch.load(..., weights_only=True)`` reads it.
+        """
+        return {
+            "kind": self.kind,
+            "num_runs": self.num_runs,
+            "n_agents": self.n_agents,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "capacity": self.capacity,
+            "ptr": self._ptr,
+            "size": self._size,
+            # A tensor over exactly the filled prefix (not a view of the whole ring), so torch.save
+            # writes only the filled part.
+            "data": torch.from_numpy(self._np[: self._size]),
+            "rng": self._rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from ``state_dict()``; the buffer must have been built with the same shapes."""
+        for key in ("kind", "num_runs", "n_agents", "obs_dim", "act_dim", "capacity"):
+            if state.get(key) != getattr(self, key):
+                raise ValueError(
+                    f"load_state_dict: {key} mismatch: checkpoint has {state.get(key)!r}, "
+                    f"this buffer has {getattr(self, key)!r}"
+                )
+        size, ptr = int(state["size"]), int(state["ptr"])
+        data = _to_numpy(state["data"])
+        if data.shape != (size, self.num_runs, self.row_width):
+            raise ValueError(
+                f"load_state_dict: data must be [{size}, {self.num_runs}, {self.row_width}], got {list(data.shape)}"
+            )
+        if not (0 <= size <= self.capacity and 0 <= ptr < self.capacity):
+            raise ValueError(f"load_state_dict: bad size/ptr {size}/{ptr} for capacity {self.capacity}")
+        if size and data.ctypes.data != self._np.ctypes.data:  # skip a state_dict of this very buffer
+            self._np[:size] = data  # numpy handles any other overlap
+        # Clear only what this buffer had filled beyond the restored part; never-filled slots are
+        # still untouched zero pages.
+        self._np[size : max(size, self._size)] = 0.0
+        self._size, self._ptr = size, ptr
+        self._rng.bit_generator.state = state["rng"]
+
+
+class UniformReplay(ReplayBuffer):
+    """MADDPG's replay: every (run, agent) draws B slots uniformly, with replacement, from the
+    filled part of its run's ring (``make_index``). Weights are ones."""
+
+    kind = "uniform"
+
+    def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        shape = (self.num_runs, self.n_agents, batch_size)
+        # floor(u * len) rather than rng.integers: a fixed number of draws per call, so run r's
+        # uniforms never depend on anything but the call sequence (see the module docstring).
+        u = self._rng.random(shape)
+        idx = np.minimum((u * self._size).astype(np.int64), self._size - 1)
+        return idx, np.ones(shape, dtype=np.float32)
+
+
+class PrioritisedReplay(ReplayBuffer):
+    """Proportional prioritised replay (Schaul et al. 2016), one sum-tree per (run, agent).
+
+    Sampling is stratified (baselines): P(i) = p_i^alpha / sum_k p_k^alpha; IS weights
+    w = (len * P)^-beta, normalised by the largest weight in that (run, agent)'s batch. A new
+    transition's leaf is ``max_p^alpha``, ``max_p`` being the largest priority that tree has seen
+    (before the exponent, starting at 1.0). Priorities of new transitions are written lazily, at the
+    next ``sample``/``update_priorities``/``state_dict``, in one vectorised tree update: appending
+    costs no tree work per environment step, and the result is the same because ``max_p`` only
+    changes inside ``update_priorities``, which flushes first.
+
+    Args:
+        alpha: priority exponent; eps: added to |TD error|. Others as ``ReplayBuffer``.
+    """
+
+    kind = "prioritised"
+
+    def __init__(
+        self,
+        num_runs: int,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        capacity: int,
+        seed: int,
+        alpha: float = 0.6,
+        eps: float = 1e-6,
+    ) -> None:
+        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed)
+        if not alpha >= 0:
+            raise ValueError(f"alpha must be >= 0, got {alpha}")
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0, got {eps}")
+        self.alpha, self.eps = float(alpha), float(eps)
+        self.num_trees = self.num_runs * self.n_agents
+        self.tree = SumTree(self.num_trees, self.capacity)
+        """The T = R * N sum-trees (row r * N + i), leaves p^alpha. Read it after ``flush()``."""
+        self._max_p = np.ones(self.num_trees, dtype=np.float64)
+        self._pending = 0  # slots added since the last flush (the newest ones before _ptr)
+
+    def _tree_bytes_per_slot_per_run(self) -> int:
+        # float64 [T, 2 * n_leaves]: per slot of one run, N trees * 2 nodes * 8 bytes * rounding.
+        return round(self.n_agents * 2 * 8 * self.tree.n_leaves / self.capacity)
+
+    @property
+    def max_priority(self) -> np.ndarray:
+        """Running max priority (before alpha) per (run, agent), ``[R, N]`` (a copy)."""
+        return self._max_p.reshape(self.num_runs, self.n_agents).copy()
+
+    def _on_add(self) -> None:
+        self._pending += 1
+
+    def flush(self) -> None:
+        """Write max-priority leaves for the transitions added since the last flush."""
+        n = min(self._pending, self.capacity)
+        if n == 0:
+            return
+        slots = (self._ptr - n + np.arange(n, dtype=np.int64)) % self.capacity
+        leaf = self._max_p**self.alpha  # [T]
+        self.tree.update_columns(slots, leaf[:, None])
+        self._pending = 0
+
+    def _sample_prioritised(self, k: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        """k stratified slots per tree and their normalised IS weights, both ``[T, k]``."""
+        self.flush()
+        slots = self.tree.stratified_sample(k, self._rng, self._size)
+        prob = self.tree.get(slots) / self.tree.total()[:, None]
+        w = (self._size * prob) ** (-beta)
+        w /= w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
+        return slots, w
+
+    def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        slots, w = self._sample_prioritised(batch_size, beta)
+        shape = (self.num_runs, self.n_agents, batch_size)
+        return slots.reshape(shape), w.reshape(shape)
+
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+        """p = |td| + eps per sampled slot; leaf = p^alpha; the running max takes p.
+
+        Args:
+            indices: ``[R, N, B]`` slots (``Batch.indices``).
+            td_abs: ``[R, N, B]`` absolute TD errors of those transitions (the abs is re-taken).
+
+        A slot repeated within one (run, agent) row keeps the value of its last occurrence.
+        """
+        idx, td = self._check_priority_args(indices, td_abs)
+        self._apply_priorities(idx, td)
+
+    def _check_priority_args(self, indices: ArrayLike, td_abs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        idx = _to_numpy(indices)
+        td = _to_numpy(td_abs).astype(np.float64)
+        R, N = self.num_runs, self.n_agents
+        if idx.ndim != 3 or idx.shape[:2] != (R, N) or td.shape != idx.shape:
+            raise ValueError(
+                f"update_priorities: indices and td_abs must both be [R={R}, N={N}, B], "
+                f"got {list(idx.shape)} and {list(td.shape)}"
+            )
+        if idx.dtype.kind not in "iu":
+            raise ValueError(f"update_priorities: indices must be integers, got dtype {idx.dtype}")
+        if idx.size and (idx.min() < 0 or idx.max() >= self._size):
+            raise ValueError(f"update_priorities: indices must lie in [0, len={self._size})")
+        if not np.all(np.isfinite(td)):
+            raise ValueError("update_priorities: td_abs must be finite")
+        return idx.astype(np.int64), td
+
+    def _apply_priorities(self, idx: np.ndarray, td: np.ndarray) -> None:
+        if idx.shape[-1] == 0:
+            return
+        self.flush()  # new entries first take the *old* max priority
+        p = (np.abs(td) + self.eps).reshape(self.num_trees, -1)
+        self.tree.update(idx.reshape(self.num_trees, -1), p**self.alpha)
+        self._max_p = np.maximum(self._max_p, p.max(axis=1))
+
+    def state_dict(self) -> dict[str, Any]:
+        """As ``ReplayBuffer.state_dict`` plus the trees' filled leaves and the running max."""
+        self.flush()
+        state = super().state_dict()
+        state.update(
+            alpha=self.alpha,
+            eps=self.eps,
+            leaves=torch.from_numpy(self.tree.leaves(self._size)),
+            max_priority=torch.from_numpy(self._max_p.copy()),
+        )
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for key in ("alpha", "eps"):
+            if state.get(key) != getattr(self, key):
+                raise ValueError(
+                    f"load_state_dict: {key} mismatch: checkpoint has {state.get(key)!r}, "
+                    f"this buffer has {getattr(self, key)!r}"
+                )
+        super().load_state_dict(state)
+        leaves = _to_numpy(state["leaves"]).astype(np.float64)
+        if leaves.shape != (self.num_trees, self._size):
+            raise ValueError(
+                f"load_state_dict: leaves must be [{self.num_trees}, {self._size}], got {list(leaves.shape)}"
+            )
+        self.tree.set_leaves(leaves)  # rebuilds the internal nodes bit for bit
+        self._max_p = _to_numpy(state["max_priority"]).astype(np.float64).reshape(self.num_trees).copy()
+        self._pending = 0
+
+
+class CompositeReplay(PrioritisedReplay):
+    """CERB: each batch is the ``recent`` newest transitions (the transition buffer T) followed by
+    ``B - recent`` prioritised draws from the whole ring (the main buffer D).
+
+    T needs no storage of its own: it is the newest ``recent`` slots of the ring, which is D. Every
+    new transition is therefore in both, and also gets D's max priority. The recent part of a batch
+    is ordered oldest to newest, is the same for every (run, agent), and has weight 1; the D part is
+    IS weighted as in ``PrioritisedReplay`` (normalised by the D part's max, |D| = ``len``).
+    ``update_priorities`` takes the whole batch and skips its first ``recent`` entries.
+
+    Sampling needs ``len >= batch_size > recent``, so there are always at least ``recent``
+    transitions to fill T; before that ``sample`` raises (the learner only starts after 25,600).
+
+    Args:
+        recent: |T|. Others as ``PrioritisedReplay``.
+    """
+
+    kind = "composite"
+
+    def __init__(
+        self,
+        num_runs: int,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        capacity: int,
+        seed: int,
+        recent: int = 128,
+        alpha: float = 0.6,
+        eps: float = 1e-6,
+    ) -> None:
+        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps)
+        if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
+            raise ValueError(f"recent must be a positive int, got {recent!r}")
+        if recent >= self.capacity:
+            raise ValueError(f"recent must be < capacity, got recent={recent}, capacity={self.capacity}")
+        self.recent = int(recent)
+
+    def _check_batch_size(self, batch_size: int) -> None:
+        if batch_size <= self.recent:
+            raise ValueError(
+                f"composite replay needs batch_size > recent (|T| = {self.recent}), got batch_size={batch_size}"
+            )
+
+    def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        k = self.recent
+        d_slots, d_w = self._sample_prioritised(batch_size - k, beta)
+        recent = (self._ptr - k + np.arange(k, dtype=np.int64)) % self.capacity  # oldest..newest
+        T = self.num_trees
+        slots = np.concatenate([np.broadcast_to(recent, (T, k)), d_slots], axis=1)
+        w = np.concatenate([np.ones((T, k)), d_w], axis=1)
+        shape = (self.num_runs, self.n_agents, batch_size)
+        return slots.reshape(shape), w.reshape(shape)
+
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+        """As ``PrioritisedReplay.update_priorities`` for the D part: entries ``[..., recent:]``."""
+        idx, td = self._check_priority_args(indices, td_abs)
+        if idx.shape[-1] <= self.recent:
+            raise ValueError(
+                f"update_priorities: composite batches are longer than recent={self.recent} "
+                f"(the first {self.recent} entries are the recent part), got B={idx.shape[-1]}"
+            )
+        self._apply_priorities(idx[..., self.recent :], td[..., self.recent :])
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["recent"] = self.recent
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("recent") != self.recent:
+            raise ValueError(
+                f"load_state_dict: recent mismatch: checkpoint has {state.get('recent')!r}, "
+                f"this buffer has {self.recent!r}"
+            )
+        super().load_state_dict(state)
+
+
+def make_buffer(
+    cfg: ReplayConfig, num_runs: int, n_agents: int, obs_dim: int, act_dim: int, seed: int
+) -> ReplayBuffer:
+    """Build the buffer ``cfg.kind`` names: the one place the replay kind is read."""
+    common = dict(
+        num_runs=num_runs, n_agents=n_agents, obs_dim=obs_dim, act_dim=act_dim, capacity=cfg.capacity, seed=seed
+    )
+    if cfg.kind == "uniform":
+        return UniformReplay(**common)
+    if cfg.kind == "prioritised":
+        return PrioritisedReplay(**common, alpha=cfg.alpha, eps=cfg.eps)
+    if cfg.kind == "composite":
+        return CompositeReplay(**common, recent=cfg.recent, alpha=cfg.alpha, eps=cfg.eps)
+    raise ValueError(f"replay.kind must be one of uniform, prioritised, composite, got {cfg.kind!r}")

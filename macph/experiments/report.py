@@ -1,0 +1,667 @@
+"""Run records -> the paper's tables and figures, with the paper's own numbers beside ours.
+
+Grouping. Records are grouped by ``(scenario, preset, sweep values, change_points, eval_every,
+fine_every)``; the runs of all records in a group are stacked (so a configuration trained in several
+processes, e.g. seeds split over workers, reports as one), truncated to the episodes all of them have.
+The sweep values are read from ``config.yaml``'s nested ``learner`` mapping:
+
+- ``learner.replay.recent``  — transition-buffer size |T| (Figure 4),
+- ``learner.apsn.sigma0``    — APSN initial std σ_0 (Figure 5 rows),
+- ``learner.apsn.sigma_des`` — APSN desired std σ_des (Figure 5 columns).
+
+A missing key counts as "not swept". Routing: ``write_report(..., target=...)`` (a protocol name),
+else a config's ``experiment`` key: ``fig4``/``figure4`` or ``fig5``/``figure5`` feeds only that
+figure; any other record feeds the tables and, when its scenario is standard, the figures (Figure 4
+uses groups at the paper's σ_0/σ_des, Figure 5 groups at the paper's |T|; a figure is drawn once a
+sweep has at least two distinct values).
+
+Windows. M is ``write_report``'s ``window``, else ``config.window`` when present, else the paper's:
+40 (navigation) / 20 (communication) for the tables, 10 for the figures. Non-stationary stage windows are ``M·eval_every`` episodes, with
+convergence and recovery read on the ``fine_every`` curve (DESIGN, "Evaluation protocol").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from macph.experiments import paper
+from macph.experiments import plots
+from macph.experiments.records import RunRecord, load_record
+from macph.metrics import (
+    StageMetrics,
+    converged_episode,
+    eval_points,
+    final_mean,
+    performance_change_rate,
+    recovery_time,
+    stability_std,
+    stage_metrics,
+)
+
+__all__ = [
+    "SWEEP_KEYS",
+    "RECENT_KEY",
+    "SIGMA0_KEY",
+    "SIGMA_DES_KEY",
+    "Group",
+    "StandardRow",
+    "Recovery",
+    "NonStationaryRow",
+    "Figure4Data",
+    "Figure5Data",
+    "group_records",
+    "normalise",
+    "standard_rows",
+    "nonstationary_rows",
+    "figure4_data",
+    "figure5_data",
+    "render_markdown",
+    "write_report",
+]
+
+RECENT_KEY = "learner.replay.recent"
+SIGMA0_KEY = "learner.apsn.sigma0"
+SIGMA_DES_KEY = "learner.apsn.sigma_des"
+SWEEP_KEYS = (RECENT_KEY, SIGMA0_KEY, SIGMA_DES_KEY)
+_SHORT = {RECENT_KEY: "|T|", SIGMA0_KEY: "σ0", SIGMA_DES_KEY: "σdes"}
+_PAPER_DEFAULTS = {
+    RECENT_KEY: paper.DEFAULT_RECENT,
+    SIGMA0_KEY: paper.DEFAULT_SIGMA0,
+    SIGMA_DES_KEY: paper.DEFAULT_SIGMA_DES,
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Group:
+    """Records of one configuration, their runs stacked."""
+
+    scenario: str
+    preset: str
+    sweep: tuple[tuple[str, Any], ...]
+    """(key, value) for each sweep key present in the config."""
+    change_points: tuple[int, ...]
+    eval_every: int
+    fine_every: int
+    window: int | None
+    """``config.window`` of the first record, if set."""
+    experiment: str | None
+    episodes: int
+    """Planned episodes (the largest of the records')."""
+    returns: np.ndarray
+    """``[sum of runs, common episodes_done]``."""
+    records: tuple[RunRecord, ...]
+
+    @property
+    def algorithm(self) -> str:
+        return paper.paper_name(self.preset)
+
+    @property
+    def episodes_done(self) -> int:
+        return int(self.returns.shape[1])
+
+    @property
+    def complete(self) -> bool:
+        return self.episodes_done >= self.episodes
+
+    @property
+    def runs(self) -> int:
+        return int(self.returns.shape[0])
+
+    def sweep_value(self, key: str) -> Any:
+        return dict(self.sweep).get(key)
+
+    def sweep_label(self, keys: Iterable[str] = SWEEP_KEYS) -> str:
+        parts = [f"{_SHORT[k]}={v:g}" if isinstance(v, (int, float)) else f"{_SHORT[k]}={v}"
+                 for k, v in self.sweep if k in set(keys)]
+        return ", ".join(parts)
+
+    def at_paper_defaults(self, keys: Iterable[str]) -> bool:
+        """True if every given sweep key is absent or equal to the paper's chosen value."""
+        d = dict(self.sweep)
+        return all(k not in d or _close(d[k], _PAPER_DEFAULTS[k]) for k in keys)
+
+
+def _close(a: Any, b: Any) -> bool:
+    try:
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    except (TypeError, ValueError):
+        return a == b
+
+
+def group_records(
+    records: Iterable[RunRecord], target: str | None = None, window: int | None = None
+) -> list[Group]:
+    """Group records by configuration (see the module docstring); order of first appearance.
+
+    Args:
+        records: loaded run records.
+        target: the protocol they all belong to (``table2`` ... ``fig4``, ``fig5``); overrides each
+            config's ``experiment`` key for routing.
+        window: M for every group; overrides each config's ``window`` key.
+    """
+    buckets: dict[tuple[Any, ...], list[RunRecord]] = {}
+    for rec in records:
+        sweep = tuple((k, rec.get(k)) for k in SWEEP_KEYS if rec.get(k) is not None)
+        exp = target if target is not None else rec.config.get("experiment")
+        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp)
+        buckets.setdefault(key, []).append(rec)
+    groups = []
+    for (scenario, preset, sweep, cps, every, fine, exp), recs in buckets.items():
+        n = min(r.episodes_done for r in recs)
+        groups.append(
+            Group(
+                scenario=scenario,
+                preset=preset,
+                sweep=sweep,
+                change_points=cps,
+                eval_every=every,
+                fine_every=fine,
+                window=window if window is not None else recs[0].window,
+                experiment=None if exp is None else str(exp),
+                episodes=max(r.episodes for r in recs),
+                returns=np.concatenate([np.asarray(r.returns[:, :n], dtype=np.float64) for r in recs]),
+                records=tuple(recs),
+            )
+        )
+    return groups
+
+
+_PRESET_ORDER = ("DDPG", "MADDPG", "MATD3", "MAC", "MAP", "MAH", "MACPH")
+_SCENARIO_ORDER = ("navigation", "communication", "navigation-ns", "communication-ns")
+
+
+def _order(groups: Iterable[Group]) -> list[Group]:
+    """The paper's row order (baselines, ablations, MACPH), then unknown presets; stable otherwise."""
+    def key(g: Group) -> tuple[int, str]:
+        a = g.algorithm
+        return (_PRESET_ORDER.index(a) if a in _PRESET_ORDER else len(_PRESET_ORDER), a)
+
+    return sorted(groups, key=key)
+
+
+def _scenarios(groups: Iterable[Group]) -> list[str]:
+    """Table scenarios in the paper's order (Tables 2, 3, 4, 5), then any others as they come."""
+    found = list(dict.fromkeys(g.scenario for g in groups if _role(g) == "table"))
+    known = [s for s in _SCENARIO_ORDER if s in found]
+    return known + [s for s in found if s not in known]
+
+
+def _role(g: Group) -> str:
+    exp = (g.experiment or "").lower()
+    if exp.startswith(("figure4", "fig4")):
+        return "figure4"
+    if exp.startswith(("figure5", "fig5")):
+        return "figure5"
+    return "table"
+
+
+def _table_window(g: Group) -> int:
+    return g.window if g.window is not None else paper.WINDOWS.get(paper.base_scenario(g.scenario), 40)
+
+
+def _figure_window(g: Group) -> int:
+    return g.window if g.window is not None else paper.SENSITIVITY_WINDOW
+
+
+def _row_label(g: Group, siblings: Sequence[Group]) -> str:
+    # Name the sweep values only when the preset appears more than once in this table.
+    if sum(1 for s in siblings if s.preset == g.preset) > 1 and g.sweep:
+        return f"{g.algorithm} ({g.sweep_label()})"
+    return g.algorithm
+
+
+def _paper_ref(table: Any, g: Group, siblings: Sequence[Group]) -> Any:
+    """The paper's row for ``g``: when the preset has one group here, or this group sits at the
+    paper's chosen |T|, σ_0, σ_des (so a sweep's other points get no paper number beside them)."""
+    if table is None:
+        return None
+    alone = sum(1 for s in siblings if s.preset == g.preset) == 1
+    return table.row(g.preset) if alone or g.at_paper_defaults(SWEEP_KEYS) else None
+
+
+# --------------------------------------------------------------------------- standard (Tables 2-3)
+
+
+@dataclass(frozen=True)
+class StandardRow:
+    """One algorithm on a standard scenario (a row of Table 2/3), ours and the paper's."""
+
+    label: str
+    algorithm: str
+    runs: int
+    window: int
+    mean: float | None
+    std: float | None
+    converged_episode: int | None
+    paper: paper.PaperRow | None
+    note: str = ""
+
+
+def standard_rows(groups: Sequence[Group], scenario: str) -> list[StandardRow]:
+    """Table 2/3 rows for ``scenario`` from the table groups without change points."""
+    table = paper.standard_table(scenario)
+    mine = _order(g for g in groups if g.scenario == scenario and not g.change_points and _role(g) == "table")
+    rows = []
+    for g in mine:
+        m = _table_window(g)
+        curve = eval_points(g.returns, g.eval_every)
+        note = "" if g.complete else f"incomplete: {g.episodes_done}/{g.episodes} episodes"
+        ref = _paper_ref(table, g, mine)
+        if curve.shape[1] < max(m, 2):
+            note = "; ".join(filter(None, [note, f"needs M={m} points, has {curve.shape[1]}"]))
+            rows.append(StandardRow(_row_label(g, mine), g.algorithm, g.runs, m, None, None, None, ref, note))
+            continue
+        rows.append(
+            StandardRow(
+                label=_row_label(g, mine),
+                algorithm=g.algorithm,
+                runs=g.runs,
+                window=m,
+                mean=final_mean(curve, m),
+                std=stability_std(curve, m),
+                converged_episode=converged_episode(curve, m, g.eval_every),
+                paper=ref,
+                note=note,
+            )
+        )
+    return rows
+
+
+# --------------------------------------------------------------------- non-stationary (Tables 4-5)
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """Recovery after one change point (this project's metric; the paper publishes none)."""
+
+    change_point: int
+    reference_stage: int
+    """0-based stage whose final-window mean is the level to regain."""
+    reference_level: float
+    fraction: float
+    episodes: int | None
+    """Episodes from the change until the run-averaged fine curve reaches the target; None = not
+    before the next change point (or the end)."""
+
+
+@dataclass(frozen=True)
+class NonStationaryRow:
+    """One algorithm on a non-stationary scenario (3 rows of Table 4/5) plus recovery times."""
+
+    label: str
+    algorithm: str
+    runs: int
+    window: int
+    change_points: tuple[int, ...]
+    stages: tuple[StageMetrics, ...]
+    perf_change_rate: float | None
+    """Between the first and the last stage (stage 1 and stage 3 in the paper)."""
+    recoveries: tuple[Recovery, ...]
+    paper: paper.PaperStageRow | None
+    note: str = ""
+
+
+def _recoveries(g: Group, stages: Sequence[StageMetrics], fractions: Sequence[float]) -> list[Recovery]:
+    edges = [*g.change_points, g.episodes_done]
+    out = []
+    for i, c in enumerate(g.change_points):
+        # Blocks counted from the change itself, up to the next change: no block mixes two worlds.
+        fine = eval_points(g.returns[:, c : edges[i + 1]], g.fine_every)
+        # Against the stage just before the change and, from the second change on, against stage 1:
+        # the paper's stage 3 is stage 1's world again, so "back to the old level" is the question.
+        refs = [i] if i == 0 else [i, 0]
+        for ref in refs:
+            for f in fractions:
+                t = recovery_time(fine, 0, stages[ref].mean, f, every=g.fine_every)
+                out.append(Recovery(c, ref, stages[ref].mean, f, t))
+    return out
+
+
+def nonstationary_rows(
+    groups: Sequence[Group], scenario: str, fractions: Sequence[float] = (1.0, 0.9)
+) -> list[NonStationaryRow]:
+    """Table 4/5 rows for ``scenario`` from the table groups with change points."""
+    table = paper.nonstationary_table(scenario)
+    mine = _order(g for g in groups if g.scenario == scenario and g.change_points and _role(g) == "table")
+    rows = []
+    for g in mine:
+        m = _table_window(g)
+        ref = _paper_ref(table, g, mine)
+        label = _row_label(g, mine)
+        if not g.complete:
+            rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, (), None, (), ref,
+                                         f"incomplete: {g.episodes_done}/{g.episodes} episodes"))
+            continue
+        try:
+            stages = stage_metrics(g.returns, g.change_points, m * g.eval_every, g.eval_every, g.fine_every)
+        except ValueError as exc:
+            rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, (), None, (), ref,
+                                         str(exc)))
+            continue
+        rate = (performance_change_rate(stages[0].mean, stages[-1].mean)
+                if len(stages) >= 2 and stages[0].mean != 0 else None)
+        rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, tuple(stages), rate,
+                                     tuple(_recoveries(g, stages, fractions)), ref))
+    return rows
+
+
+# ------------------------------------------------------------------------- figures 4 and 5 (data)
+
+
+@dataclass(frozen=True, eq=False)
+class Figure4Data:
+    """Figure 4 for one scenario: final mean (M=10) per |T| and its min-max normalisation."""
+
+    scenario: str
+    preset: str
+    sizes: tuple[int, ...]
+    means: tuple[float, ...]
+    normalised: tuple[float, ...]
+    """``(m − min)/(max − min)``; all 1.0 when every size gives the same mean."""
+
+
+@dataclass(frozen=True, eq=False)
+class Figure5Data:
+    """Figure 5 for one scenario: final mean (M=10) over σ_0 (rows) × σ_des (columns); NaN = not run."""
+
+    scenario: str
+    preset: str
+    sigma0: tuple[float, ...]
+    sigma_des: tuple[float, ...]
+    grid: np.ndarray
+
+
+def _figure_groups(groups: Sequence[Group], role: str, fixed: Sequence[str]) -> dict[tuple[str, str], list[Group]]:
+    tagged: dict[tuple[str, str], list[Group]] = {}
+    untagged: dict[tuple[str, str], list[Group]] = {}
+    for g in groups:
+        if g.change_points:
+            continue
+        r = _role(g)
+        if r == role:
+            tagged.setdefault((g.scenario, g.preset), []).append(g)
+        elif r == "table" and g.at_paper_defaults(fixed):
+            untagged.setdefault((g.scenario, g.preset), []).append(g)
+    # A sweep that was run as such (tagged) is not mixed with table runs of other lengths/windows.
+    return {**untagged, **tagged}
+
+
+def _final_or_none(g: Group) -> float | None:
+    curve = eval_points(g.returns, g.eval_every)
+    m = _figure_window(g)
+    return final_mean(curve, m) if curve.shape[1] >= m else None
+
+
+def normalise(values: Sequence[float]) -> tuple[float, ...]:
+    """Min-max normalisation to [0, 1] (Figure 4); a constant sequence maps to all 1.0."""
+    v = np.asarray(values, dtype=np.float64)
+    span = float(v.max() - v.min()) if v.size else 0.0
+    return tuple(float(x) for x in ((v - v.min()) / span if span > 0 else np.ones_like(v)))
+
+
+def figure4_data(groups: Sequence[Group]) -> dict[str, Figure4Data]:
+    """Figure 4 per scenario (first preset with ≥ 2 distinct |T| values, normally MACPH)."""
+    out: dict[str, Figure4Data] = {}
+    for (scenario, preset), gs in _figure_groups(groups, "figure4", (SIGMA0_KEY, SIGMA_DES_KEY)).items():
+        by_size: dict[int, float] = {}
+        for g in gs:
+            size, val = g.sweep_value(RECENT_KEY), _final_or_none(g)
+            if size is not None and val is not None:
+                by_size.setdefault(int(size), val)
+        if len(by_size) < 2 or scenario in out:
+            continue
+        sizes = tuple(sorted(by_size))
+        means = tuple(by_size[s] for s in sizes)
+        out[scenario] = Figure4Data(scenario, preset, sizes, means, normalise(means))
+    return out
+
+
+def figure5_data(groups: Sequence[Group]) -> dict[str, Figure5Data]:
+    """Figure 5 per scenario (first preset with ≥ 2 distinct (σ_0, σ_des) cells, normally MACPH)."""
+    out: dict[str, Figure5Data] = {}
+    for (scenario, preset), gs in _figure_groups(groups, "figure5", (RECENT_KEY,)).items():
+        cells: dict[tuple[float, float], float] = {}
+        for g in gs:
+            s0, sd, val = g.sweep_value(SIGMA0_KEY), g.sweep_value(SIGMA_DES_KEY), _final_or_none(g)
+            if s0 is not None and sd is not None and val is not None:
+                cells.setdefault((float(s0), float(sd)), val)
+        if len(cells) < 2 or scenario in out:
+            continue
+        s0s = tuple(sorted({k[0] for k in cells}))
+        sds = tuple(sorted({k[1] for k in cells}))
+        grid = np.full((len(s0s), len(sds)), np.nan)
+        for (a, b), v in cells.items():
+            grid[s0s.index(a), sds.index(b)] = v
+        out[scenario] = Figure5Data(scenario, preset, s0s, sds, grid)
+    return out
+
+
+# ------------------------------------------------------------------------------------ markdown
+
+
+def _f(x: float | None, nd: int = 2) -> str:
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def _ep(x: int | None) -> str:
+    return "-" if x is None else f"{x:,}"
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x:+.2f}%"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    def line(cells: Sequence[str]) -> str:
+        # "|T|" inside a cell would split it: escape the pipes.
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    return [line(header), "|" + "|".join("---" for _ in header) + "|", *(line(r) for r in rows)]
+
+
+def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
+    table = paper.standard_table(scenario)
+    title = f"{table.name} — {scenario}" if table else scenario
+    ms = sorted({r.window for r in rows})
+    lines = [f"## {title} (standard)", "",
+             f"Final window M = {', '.join(map(str, ms))} evaluation points; ours = mean over the runs listed.", ""]
+    body = []
+    for r in rows:
+        p = r.paper
+        body.append([r.label, _f(r.mean), _f(r.std), _ep(r.converged_episode),
+                     _f(p.mean if p else None), _f(p.std if p else None), _ep(p.converged_episode if p else None),
+                     str(r.runs), r.note])
+    lines += _table(["Algorithm", "Average Reward", "Standard Deviation", "Converged Episodes",
+                     "Average Reward (paper)", "Standard Deviation (paper)", "Converged Episodes (paper)",
+                     "Runs", "Note"], body)
+    return lines + [""]
+
+
+def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> list[str]:
+    table = paper.nonstationary_table(scenario)
+    title = f"{table.name} — {scenario}" if table else scenario
+    lines = [f"## {title} (non-stationary)", "",
+             "Stage windows = the last M·eval_every episodes of each stage; converged episodes read on the "
+             "fine curve; Perf. Change Rate = (r̄_last − r̄_first)/|r̄_first|·100.", ""]
+    body = []
+    for r in rows:
+        if not r.stages:
+            # Nothing of ours to show yet; keep the paper's rows so the comparison target is visible.
+            pst = r.paper.stages if r.paper else ()
+            if not pst:
+                body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
+            for i, ps in enumerate(pst):
+                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-" if i == 0 else "",
+                             _f(ps.mean), _f(ps.std), _ep(ps.converged_episode),
+                             _pct(r.paper.perf_change_rate) if i == 0 and r.paper else "",
+                             str(r.runs) if i == 0 else "", r.note if i == 0 else ""])
+            continue
+        for i, s in enumerate(r.stages):
+            ps = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
+            body.append([
+                r.label if i == 0 else "", _ep(s.start), _f(s.mean), _f(s.std), _ep(s.converged_episode),
+                _pct(r.perf_change_rate) if i == 0 else "",
+                _f(ps.mean if ps else None), _f(ps.std if ps else None), _ep(ps.converged_episode if ps else None),
+                (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
+                str(r.runs) if i == 0 else "", r.note if i == 0 else "",
+            ])
+    lines += _table(["Algorithm", "Change Point", "Average Reward", "Standard Dev.", "Converged Episodes",
+                     "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
+                     "Converged Episodes (paper)", "Perf. Change Rate (paper)", "Runs", "Note"], body)
+    rec_rows: list[list[str]] = []
+    fractions: list[float] = []
+    for r in rows:
+        for rc in r.recoveries:
+            if rc.fraction not in fractions:
+                fractions.append(rc.fraction)
+    for r in rows:
+        keyed: dict[tuple[int, int], dict[float, int | None]] = {}
+        for rc in r.recoveries:
+            keyed.setdefault((rc.change_point, rc.reference_stage), {})[rc.fraction] = rc.episodes
+        for (cp, ref), by_f in keyed.items():
+            level = next(x.reference_level for x in r.recoveries if (x.change_point, x.reference_stage) == (cp, ref))
+            rec_rows.append([r.label, _ep(cp), f"stage {ref + 1}", _f(level)]
+                            + [("not recovered" if by_f.get(f) is None else _ep(by_f[f])) for f in fractions])
+    if rec_rows:
+        lines += ["", "Recovery after each change point: episodes until the run-averaged fine curve first "
+                  "regains the reference stage's final-window mean (target = ref − (1 − fraction)·|ref|), "
+                  "searched up to the next change point.", ""]
+        lines += _table(["Algorithm", "Change Point", "Reference", "Reference Level"]
+                        + [f"Recovery ({f:.0%})" for f in fractions], rec_rows)
+    return lines + [""]
+
+
+def _figure4_section(data: dict[str, Figure4Data], image: str | None) -> list[str]:
+    lines = ["## Figure 4 — transition buffer size |T| (normalised final reward)", ""]
+    for sc, d in data.items():
+        quoted = paper.FIGURE4_NORMALISED.get(paper.base_scenario(sc), {})
+        lines += [f"**{sc}** ({d.preset.upper()})", ""]
+        lines += _table(["|T|", "Final Reward", "Normalised", "Normalised (paper)"],
+                        [[str(s), _f(m), _f(n), _f(quoted.get(s))] for s, m, n in zip(d.sizes, d.means, d.normalised)])
+        lines.append("")
+    if image:
+        lines += [f"![Figure 4]({image})", ""]
+    return lines
+
+
+def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[str]:
+    lines = ["## Figure 5 — APSN σ_0 × σ_des (final reward)", ""]
+    for sc, d in data.items():
+        lines += [f"**{sc}** ({d.preset.upper()}), rows σ_0, columns σ_des", ""]
+        lines += _table(["σ_0 \\ σ_des", *[f"{v:g}" for v in d.sigma_des]],
+                        [[f"{a:g}", *[_f(None if np.isnan(v) else float(v)) for v in d.grid[i]]]
+                         for i, a in enumerate(d.sigma0)])
+        q = paper.FIGURE5_QUOTES.get(paper.base_scenario(sc))
+        if q:
+            b, w = q["best"], q["worst"]
+            lines += ["", f"Paper: best {b.value:.2f} at σ_0 {b.sigma0:g} / σ_des {b.sigma_des:g}; "
+                          f"worst {w.value:.2f} at σ_0 {w.sigma0:g} / σ_des {w.sigma_des:g}."]
+        lines.append("")
+    if image:
+        lines += [f"![Figure 5]({image})", ""]
+    return lines
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
+
+
+def render_markdown(
+    groups: Sequence[Group],
+    images: dict[str, str] | None = None,
+    fractions: Sequence[float] = (1.0, 0.9),
+    title: str | None = None,
+) -> str:
+    """The whole report as Markdown. ``images`` maps section keys (``curves:<scenario>``,
+    ``zoom:<scenario>``, ``figure4``, ``figure5``) to relative image paths to link."""
+    images = images or {}
+    lines = [f"# {title}" if title else "# macph report", "",
+             "Ours beside the paper's numbers (columns marked “paper”); rewards are team episode returns.", ""]
+    for sc in _scenarios(groups):
+        if any(g.change_points for g in groups if g.scenario == sc and _role(g) == "table"):
+            lines += _nonstationary_section(sc, nonstationary_rows(groups, sc, fractions))
+        else:
+            lines += _standard_section(sc, standard_rows(groups, sc))
+        for key, name in ((f"curves:{sc}", "training curves"), (f"zoom:{sc}", "zoomed view")):
+            if key in images:
+                lines += [f"![{sc} {name}]({images[key]})", ""]
+    f4, f5 = figure4_data(groups), figure5_data(groups)
+    if f4:
+        lines += _figure4_section(f4, images.get("figure4"))
+    if f5:
+        lines += _figure5_section(f5, images.get("figure5"))
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_report(
+    record_dirs: Iterable[str | os.PathLike[str]],
+    out_dir: str | os.PathLike[str],
+    *,
+    window: int | None = None,
+    title: str | None = None,
+    target: str | None = None,
+    fractions: Sequence[float] = (1.0, 0.9),
+) -> list[Path]:
+    """Load run records, write ``report.md`` and the figures (PNGs) into ``out_dir``.
+
+    Args:
+        record_dirs: run directories.
+        out_dir: output folder (created).
+        window: M for every table and figure (a protocol's window); default: each config's
+            ``window`` key, else the paper's (40 navigation / 20 communication / 10 for Figures 4-5).
+        title: the report's heading.
+        target: the protocol the records belong to (``table2`` ... ``table5``, ``fig4``, ``fig5``);
+            routes every record to that table or figure. Default: each config's ``experiment`` key,
+            else tables plus any sweeps found (see the module docstring).
+        fractions: recovery targets as fractions of the reference level (see ``recovery_target``).
+
+    Figures: ``curves_<scenario>.png`` (full view, eval_every), ``curves_<scenario>_zoom.png`` (fine
+    cadence, around change points or over the last quarter), ``figure4.png`` and ``figure5.png`` when
+    their sweeps are present.
+
+    Returns:
+        The files written, ``report.md`` first.
+
+    Raises:
+        ValueError: if a directory is not a valid run record, or no directories are given.
+    """
+    records = [load_record(d) for d in record_dirs]
+    if not records:
+        raise ValueError("write_report needs at least one run directory")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    groups = group_records(records, target=target, window=window)
+    written: list[Path] = []
+    images: dict[str, str] = {}
+    for sc in _scenarios(groups):
+        mine = _order(g for g in groups if g.scenario == sc and _role(g) == "table")
+        labelled = [plots.CurveSeries(_row_label(g, mine), g.returns) for g in mine]
+        cps = next((g.change_points for g in mine if g.change_points), ())
+        every, fine = mine[0].eval_every, mine[0].fine_every
+        p = plots.plot_curves(labelled, out / f"curves_{_slug(sc)}.png", every=every, change_points=cps,
+                              title=f"{sc}: training curves (mean ± std over runs)")
+        images[f"curves:{sc}"] = p.name
+        written.append(p)
+        p = plots.plot_zoom(labelled, out / f"curves_{_slug(sc)}_zoom.png", every=fine, change_points=cps,
+                            episodes=max(g.episodes for g in mine), title=f"{sc}: zoomed view")
+        images[f"zoom:{sc}"] = p.name
+        written.append(p)
+    f4, f5 = figure4_data(groups), figure5_data(groups)
+    if f4:
+        p = plots.plot_normalised_bars({k: (d.sizes, d.normalised) for k, d in f4.items()}, out / "figure4.png")
+        images["figure4"] = p.name
+        written.append(p)
+    if f5:
+        p = plots.plot_heatmaps({k: (d.sigma0, d.sigma_des, d.grid) for k, d in f5.items()}, out / "figure5.png")
+        images["figure5"] = p.name
+        written.append(p)
+    md = out / "report.md"
+    md.write_text(render_markdown(groups, images, fractions, title), encoding="utf-8")
+    return [md, *written]

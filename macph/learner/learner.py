@@ -1,0 +1,392 @@
+"""The one batched multi-agent off-policy learner: all N agents of all R runs in one update.
+
+Layouts (R runs, N agents, B batch, C critics per agent; groups are row-major):
+
+- actor groups ``(r, i)``: ``G_a = R·N``; critic groups ``(c, r, i)``: ``G_c = C·R·N``.
+- a batch (:class:`macph.buffers.batch.Batch`) is ``[R, N_i, B, N_j, ...]``: learning agent i's own
+  B transitions, each with every agent j's observation/action.
+
+One :meth:`Learner.update` (paper Algorithm 1, one iteration for every agent):
+
+1. ``batch = buffer.sample(B, beta)``;
+2. critic target ``y = r + γ(1 − done)·min_c Q'_c(o', a')`` (Eq. 5; min over twin critics for MATD3),
+   ``a'_j`` a Gumbel-softmax sample of target actor j at ``o'_j`` for every learning agent's batch,
+   optionally plus clipped Gaussian smoothing noise (MATD3);
+3. critic step on the IS-weighted loss (Eq. 9 MSE or Eq. 16 Huber), per-group per-tensor gradient clip,
+   Adam;
+4. every ``policy_delay``-th update: actor step on ``−mean Q_1(o, a with a_i = fresh Gumbel sample of
+   actor i) + actor_reg·mean(logits²)`` (the gradient of Eq. 17 through the soft sample) with the
+   critic parameters detached, same clip, Adam; then soft target updates (Eqs. 18-19) of all targets;
+5. exploration adaptation (APSN, Eqs. 13-14) on the batch's observations;
+6. ``buffer.update_priorities(indices, |δ|)`` (Eq. 6; twin critics: max of the two |δ|).
+
+Differences from the original (sequential, per-agent TF1) code, all deliberate:
+
+- All agents of a run are updated *simultaneously* from the same parameters. The original updates agent
+  0, then agent 1, ... in one ``train_step``, so agent 1's target actions already see agent 0's just
+  soft-updated target actor. With τ = 0.01 the difference is one 1 %-step of one target, once per
+  update; batching removes N sequential passes.
+- Within an agent the order is the original's: the critic is stepped first and the actor loss uses the
+  *updated* critic.
+- Adam's ε is placed as in PyTorch (``m̂ / (sqrt(v̂) + ε)``), TF1 adds ε to ``sqrt(v)`` before the bias
+  correction; with ε = 1e-8 this is immaterial.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from macph.buffers.batch import Batch
+from macph.learner.config import LearnerConfig
+from macph.learner.exploration import make_exploration
+from macph.learner.losses import add_target_noise, critic_loss, gumbel_softmax, head_softmax
+from macph.learner.networks import init_mlp, layer_sizes, mlp_forward, run_generators
+from macph.spec import EnvSpec
+
+__all__ = ["Learner", "make_critic_input", "clip_grad_norm_per_group_", "CentralCriticInput", "LocalCriticInput"]
+
+
+class SamplingBuffer(Protocol):
+    """What the learner needs of a replay buffer (``macph.buffers.ReplayBuffer`` satisfies it)."""
+
+    def sample(self, batch_size: int, beta: float) -> Batch: ...
+
+    def update_priorities(self, indices: Any, td_abs: Any) -> None: ...
+
+
+Policy = Callable[[Tensor], Tensor]
+"""Maps actor-layout observations ``[R·N, rows, obs_dim]`` to actions ``[R·N, rows, act_dim]``."""
+
+
+def _own(x: Tensor) -> Tensor:
+    """Each learning agent's own slice of a batch tensor: ``[R, N_i, B, N_j, d] -> [R·N, B, d]`` (j = i)."""
+    R, N, B, _, d = x.shape
+    return torch.diagonal(x, dim1=1, dim2=3).permute(0, 3, 1, 2).reshape(R * N, B, d)
+
+
+class CentralCriticInput:
+    """MADDPG's centralised critic input: ``[o_0, …, o_{N−1}, a_0, …, a_{N−1}]`` (all obs, then all acts)."""
+
+    def __init__(self, n_agents: int, obs_dim: int, act_dim: int) -> None:
+        self.N, self.od, self.ad = n_agents, obs_dim, act_dim
+        self.in_dim = n_agents * (obs_dim + act_dim)
+        # eye[0, i, 0, j, 0] = (i == j): selects the learning agent's own action slot.
+        self._eye = torch.eye(n_agents, dtype=torch.bool).reshape(1, n_agents, 1, n_agents, 1)
+
+    def critic_input(self, obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
+        """``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad] -> ([R·N, B, N·od], [R·N, B, N·ad])``.
+
+        The two parts are the halves of the concatenated input ``[o_0..o_{N−1}, a_0..a_{N−1}]``;
+        :func:`~macph.learner.networks.mlp_forward` multiplies them by the matching rows of the first
+        layer, so the concatenation is never materialised (for contiguous batches both are views).
+        """
+        R, N, B = obs.shape[:3]
+        return obs.reshape(R * N, B, N * self.od), act.reshape(R * N, B, N * self.ad)
+
+    def target_input(self, next_obs: Tensor, policy: Policy) -> tuple[Tensor, Tensor]:
+        """Critic input at ``(o', a')`` with ``a'_j = policy_j(o'_j)`` for every agent j of every batch.
+
+        All target actors run in one batched pass: groups ``(r, j)``, rows = the N_i·B next
+        observations of agent j found in every learning agent i's batch.
+        """
+        R, N, B, _, od = next_obs.shape
+        x = next_obs.permute(0, 3, 1, 2, 4).reshape(R * N, N * B, od)  # [(r, j), (i, b), od]
+        a = policy(x).reshape(R, N, N, B, self.ad).permute(0, 2, 3, 1, 4)  # -> [r, i, b, j, ad]
+        return self.critic_input(next_obs, a)
+
+    def actor_input(self, obs: Tensor, act: Tensor, own_act: Tensor) -> tuple[Tensor, Tensor]:
+        """Critic input with agent i's replayed action replaced by ``own_act [R·N, B, ad]`` in batch i."""
+        R, N, B = obs.shape[:3]
+        mixed = torch.where(self._eye, own_act.reshape(R, N, B, 1, self.ad), act)
+        return self.critic_input(obs, mixed)
+
+
+class LocalCriticInput:
+    """Independent DDPG learners: agent i's critic sees only ``[o_i, a_i]``."""
+
+    def __init__(self, n_agents: int, obs_dim: int, act_dim: int) -> None:
+        self.N, self.od, self.ad = n_agents, obs_dim, act_dim
+        self.in_dim = obs_dim + act_dim
+
+    def critic_input(self, obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
+        """``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad] -> ([R·N, B, od], [R·N, B, ad])`` (own slices)."""
+        return _own(obs), _own(act)
+
+    def target_input(self, next_obs: Tensor, policy: Policy) -> tuple[Tensor, Tensor]:
+        """``[o'_i, a'_i]`` with ``a'_i = policy_i(o'_i)``: only each agent's own target actor is needed."""
+        o = _own(next_obs)
+        return o, policy(o)
+
+    def actor_input(self, obs: Tensor, act: Tensor, own_act: Tensor) -> tuple[Tensor, Tensor]:
+        """``[o_i, own_act_i]``."""
+        return _own(obs), own_act
+
+
+def make_critic_input(cfg: LearnerConfig, spec: EnvSpec) -> CentralCriticInput | LocalCriticInput:
+    """The critic input builder chosen by ``cfg.critic`` (the only place that reads that switch)."""
+    if cfg.critic == "central":
+        return CentralCriticInput(spec.n_agents, spec.obs_dim, spec.act_dim)
+    if cfg.critic == "local":
+        return LocalCriticInput(spec.n_agents, spec.obs_dim, spec.act_dim)
+    raise ValueError(f"LearnerConfig.critic must be 'central' or 'local', got {cfg.critic!r}")
+
+
+@torch.no_grad()
+def clip_grad_norm_per_group_(params: Sequence[Tensor], max_norm: float) -> None:
+    """Clip each group's slice of each gradient tensor to L2 norm ``max_norm``, independently, in place.
+
+    ``g[k] ← g[k] · max_norm / max(‖g[k]‖, max_norm)`` for every group k of every tensor: TF's
+    ``clip_by_norm`` per variable, as the original clips each variable's gradient and every (run, agent)
+    owns its own variables. Groups of one tensor never influence each other.
+    """
+    for p in params:
+        g = p.grad
+        if g is None:
+            continue
+        norm = torch.linalg.vector_norm(g.reshape(g.shape[0], -1), dim=1)
+        scale = max_norm / norm.clamp_(min=max_norm)
+        g.mul_(scale.reshape((-1,) + (1,) * (g.dim() - 1)))
+
+
+def _seed_of(seed: int, *key: int) -> int:
+    s = np.random.SeedSequence(entropy=seed, spawn_key=key).generate_state(2, dtype=np.uint32)
+    return int(s[0]) << 32 | int(s[1])
+
+
+class Learner:
+    """MADDPG-family learner for R independent runs × N agents, batched (see the module docstring).
+
+    Parameters
+    ----------
+    cfg : the switches and hyperparameters (:func:`macph.learner.make_preset`).
+    spec : environment sizes (N, obs_dim, action heads).
+    num_runs : R, the number of independent runs trained in lockstep.
+    seed : base seed. Run r's initial networks come from its own generator derived from ``(seed, r)``
+        (so they do not depend on R). Noise drawn during acting and updating (Gumbel, APSN, target
+        smoothing) comes from one learner generator in tensors that include the run axis: runs get
+        different, independent draws, but a run's stream depends on R.
+
+    Runs share nothing but the clock: separate parameters, Adam moments (elementwise), noise scales,
+    gradient clipping (per group) and losses (summed over groups, so each group's gradient is its own).
+    """
+
+    def __init__(self, cfg: LearnerConfig, spec: EnvSpec, num_runs: int, seed: int) -> None:
+        if num_runs < 1:
+            raise ValueError(f"num_runs must be >= 1, got {num_runs}")
+        self.cfg, self.spec = cfg, spec
+        self.R, self.N = int(num_runs), spec.n_agents
+        self.od, self.ad, self.heads = spec.obs_dim, spec.act_dim, tuple(spec.act_heads)
+        self.C = cfg.n_critics
+        self.seed = int(seed)
+        self.ci = make_critic_input(cfg, spec)
+
+        gens = run_generators(self.seed, self.R, stream=0)
+        a_sizes = layer_sizes(self.od, self.ad, cfg.hidden, cfg.n_layers)
+        c_sizes = layer_sizes(self.ci.in_dim, 1, cfg.hidden, cfg.n_layers)
+        # Targets are initialised randomly and independently (no hard copy), as the original MADDPG.
+        self.actor = init_mlp(a_sizes, (1, self.R, self.N), gens)
+        self.critic = init_mlp(c_sizes, (self.C, self.R, self.N), gens)
+        self.actor_target = init_mlp(a_sizes, (1, self.R, self.N), gens)
+        self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.N), gens)
+        for p in self.actor + self.critic:
+            p.requires_grad_(True)
+
+        adam = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8, foreach=True)
+        self.opt_actor = torch.optim.Adam(self.actor, **adam)
+        self.opt_critic = torch.optim.Adam(self.critic, **adam)
+
+        self.gen = torch.Generator()
+        self.gen.manual_seed(_seed_of(self.seed, 1 << 20))
+        self.exploration = make_exploration(cfg, self.heads, self.R, self.N, self.gen, self.actor)
+        self.n_updates = 0
+        self.n_actor_updates = 0
+        self._last_actor_loss = torch.zeros(self.R, self.N)
+
+    # ------------------------------------------------------------------ acting
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions of every agent of every run: ``obs [R, *E, N, obs_dim] -> [R, *E, N, act_dim]``.
+
+        ``explore=True``: the behaviour policy (Gumbel-softmax sample, or the softmax of the
+        APSN-perturbed actor); ``explore=False``: per-head softmax of the clean actor (greedy).
+        ``*E`` are any extra axes (e.g. worlds per run). float32 numpy in and out.
+        """
+        o = torch.as_tensor(obs, dtype=torch.float32)
+        R, N, od = o.shape[0], o.shape[-2], o.shape[-1]
+        if R != self.R or N != self.N or od != self.od:
+            raise ValueError(f"act: obs shape {tuple(o.shape)} does not match [R={self.R}, *E, N={self.N}, {self.od}]")
+        lead = o.shape[1:-2]
+        E = int(np.prod(lead)) if lead else 1
+        with torch.inference_mode():
+            x = o.reshape(R, E, N, od).transpose(1, 2).reshape(R * N, E, od)
+            if explore:
+                a = self.exploration.act(self.actor, x)
+            else:
+                a = head_softmax(mlp_forward(self.actor, x), self.heads)
+            out = a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad)
+            return out.contiguous().numpy()
+
+    def reset_noise(self) -> None:
+        """Call at every episode start: APSN resamples its behaviour perturbation (no-op for Gumbel)."""
+        self.exploration.reset_noise(self.actor)
+
+    # ------------------------------------------------------------------ pieces of the update
+
+    def _critic_forward(self, params: Sequence[Tensor], x: Sequence[Tensor]) -> Tensor:
+        """All C critics on the same input parts ``x_k [R·N, B, d_k] -> Q [C, R, N, B]``."""
+        B = x[0].shape[1]
+        if self.C > 1:  # twin critics read the same input: repeat it along the group axis
+            x = [p.unsqueeze(0).expand(self.C, *p.shape).reshape(self.C * p.shape[0], *p.shape[1:]) for p in x]
+        return mlp_forward(params, x).reshape(self.C, self.R, self.N, B)
+
+    def critic_values(self, obs: Tensor, act: Tensor, target: bool = False) -> Tensor:
+        """``Q_c(o, a) [C, R, N, B]`` for batch-layout ``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad]``."""
+        return self._critic_forward(self.critic_target if target else self.critic, self.ci.critic_input(obs, act))
+
+    @torch.no_grad()
+    def td_target(self, batch: Batch) -> tuple[Tensor, Tensor]:
+        """Critic targets ``y [R, N, B]`` (Eq. 5) and the target critics' values ``Q' [C, R, N, B]``.
+
+        ``y = r + γ(1 − done)·min_c Q'_c(o', a')``; the min is over C critics (identity for C = 1).
+        ``a'_j`` is a fresh Gumbel-softmax sample of target actor j, plus MATD3's clipped smoothing
+        noise when ``target_noise > 0`` (the only place that reads that switch).
+        """
+        cfg = self.cfg
+
+        def target_policy(x: Tensor) -> Tensor:
+            logits = mlp_forward(self.actor_target, x)
+            a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+            return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
+
+        q_next = self._critic_forward(self.critic_target, self.ci.target_input(batch.next_obs, target_policy))
+        y = batch.rew + cfg.gamma * (1.0 - batch.done.to(batch.rew.dtype)) * q_next.amin(dim=0)
+        return y, q_next
+
+    @torch.no_grad()
+    def _soft_update(self) -> None:
+        """θ' ← θ' + τ(θ − θ') for every actor and critic target (Eqs. 18-19)."""
+        torch._foreach_lerp_(self.actor_target + self.critic_target, self.actor + self.critic, self.cfg.tau)
+
+    @torch.no_grad()
+    def _finite_per_run(self, *losses: Tensor) -> Tensor:
+        """``[R]`` bool: every loss and every online parameter of the run is finite.
+
+        Targets and Adam moments are only ever mixed from online parameters and their gradients, so a
+        non-finite value there shows up in the online parameters (or the losses) first.
+        """
+        ok = torch.ones(self.R, dtype=torch.bool)
+        for x in losses:  # each [..., R, N]
+            ok &= torch.isfinite(x).reshape(-1, self.R, self.N).all(dim=2).all(dim=0)
+        for p in self.critic + self.actor:
+            ok &= torch.isfinite(p).reshape(-1, self.R, p[0].numel() * self.N).all(dim=2).all(dim=0)
+        return ok
+
+    # ------------------------------------------------------------------ the update
+
+    def update(self, buffer: SamplingBuffer, beta: float = 0.4) -> dict[str, Tensor]:
+        """One update of every agent of every run (critic, then actor and targets, then priorities).
+
+        Returns per-run ``[R]`` or per-run-agent ``[R, N]`` tensors: ``critic_loss`` (mean over twin
+        critics), ``actor_loss`` (of the latest actor step; repeated on policy-delay off-steps),
+        ``q_mean`` (Q_1 on the batch), ``target_mean`` (mean y), ``td_abs_mean`` (the |δ| handed to the
+        buffer), ``actor_updated`` ``[R]`` (this update stepped the actors), APSN's ``sigma`` (after
+        adaptation) and ``apsn_distance``, and ``finite`` ``[R]`` (False once any loss or parameter of the
+        run is non-finite).
+        """
+        cfg, R, N = self.cfg, self.R, self.N
+        b = buffer.sample(cfg.batch_size, beta)
+        B = b.rew.shape[-1]
+
+        # --- critic (Eq. 9 / Eq. 16)
+        y, _ = self.td_target(b)
+        q = self.critic_values(b.obs, b.act)  # [C, R, N, B]
+        td = q - y  # δ = Q − y (Eq. 4)
+        lc = critic_loss(cfg.critic_loss, td, b.weights.expand_as(td), cfg.huber_delta)  # [C, R, N]
+        for p in self.critic:
+            p.grad = None
+        lc.sum().backward()  # sum over groups: each group receives exactly its own loss's gradient
+        clip_grad_norm_per_group_(self.critic, cfg.grad_clip)
+        self.opt_critic.step()
+
+        # --- actor every policy_delay-th update (policy gradient Eq. 17 through the Gumbel sample)
+        stats: dict[str, Tensor] = {}
+        own_obs = _own(b.obs)  # [R·N, B, od]: each learning agent's own observations
+        do_actor = self.n_updates % cfg.policy_delay == 0
+        if do_actor:
+            logits = mlp_forward(self.actor, own_obs)
+            stats.update(self.exploration.adapt(self.actor, own_obs, logits))
+            a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+            critic1 = [p.detach()[: R * N] for p in self.critic]  # Q_1 only, updated critic, no critic grads
+            q_pi = mlp_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new)).reshape(R, N, B)
+            la = -q_pi.mean(dim=-1) + cfg.actor_reg * logits.square().mean(dim=(1, 2)).reshape(R, N)
+            for p in self.actor:
+                p.grad = None
+            la.sum().backward()
+            clip_grad_norm_per_group_(self.actor, cfg.grad_clip)
+            self.opt_actor.step()
+            self._soft_update()
+            self._last_actor_loss = la.detach()
+            self.n_actor_updates += 1
+        else:
+            stats.update(self.exploration.adapt(self.actor, own_obs, None))
+
+        # --- priorities (Eq. 6): |δ|, the max over twin critics
+        td_abs = td.detach().abs().amax(dim=0)  # [R, N, B]
+        buffer.update_priorities(b.indices, td_abs)
+        self.n_updates += 1
+
+        lcd = lc.detach()
+        stats.update(
+            critic_loss=lcd.mean(dim=0),
+            actor_loss=self._last_actor_loss,
+            q_mean=q.detach()[0].mean(dim=-1),
+            target_mean=y.mean(dim=-1),
+            td_abs_mean=td_abs.mean(dim=-1),
+            actor_updated=torch.full((R,), do_actor, dtype=torch.bool),
+            finite=self._finite_per_run(lcd, self._last_actor_loss),
+        )
+        return stats
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG."""
+        return {
+            "meta": {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads, "n_critics": self.C},
+            "actor": [p.detach().clone() for p in self.actor],
+            "critic": [p.detach().clone() for p in self.critic],
+            "actor_target": [p.clone() for p in self.actor_target],
+            "critic_target": [p.clone() for p in self.critic_target],
+            "opt_actor": copy.deepcopy(self.opt_actor.state_dict()),
+            "opt_critic": copy.deepcopy(self.opt_critic.state_dict()),
+            "exploration": self.exploration.state_dict(),
+            "n_updates": self.n_updates,
+            "n_actor_updates": self.n_actor_updates,
+            "last_actor_loss": self._last_actor_loss.clone(),
+            "generator": self.gen.get_state(),
+        }
+
+    @torch.no_grad()
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` in place (the optimisers keep pointing at the same tensors)."""
+        meta = {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads, "n_critics": self.C}
+        got = dict(sd["meta"])
+        got["act_heads"] = tuple(got["act_heads"])
+        if got != meta:
+            raise ValueError(f"load_state_dict: checkpoint is for {got}, this learner is {meta}")
+        for name in ("actor", "critic", "actor_target", "critic_target"):
+            for p, v in zip(getattr(self, name), sd[name]):
+                p.copy_(v)
+        self.opt_actor.load_state_dict(copy.deepcopy(sd["opt_actor"]))
+        self.opt_critic.load_state_dict(copy.deepcopy(sd["opt_critic"]))
+        self.exploration.load_state_dict(sd["exploration"])
+        self.n_updates = int(sd["n_updates"])
+        self.n_actor_updates = int(sd["n_actor_updates"])
+        self._last_actor_loss = sd["last_actor_loss"].clone()
+        self.gen.set_state(sd["generator"])

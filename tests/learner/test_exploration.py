@@ -1,0 +1,116 @@
+"""APSN: adaptation direction, fixed perturbation within an episode, learning networks untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from macph.learner import Learner, make_preset
+
+from .conftest import NAV, FakeBuffer, random_batch
+
+
+def _obs(spec, R, seed=0, E=()):
+    return np.random.default_rng(seed).standard_normal((R, *E, spec.n_agents, spec.obs_dim)).astype(np.float32)
+
+
+def test_sigma_grows_below_and_shrinks_above_desired(spec):
+    R = 2
+    # sigma_des huge ⇒ d <= σ_des always ⇒ σ·α; tiny ⇒ σ/α
+    for sigma_des, factor in ((10.0, 1.01), (1e-9, 1 / 1.01)):
+        L = Learner(make_preset("map", apsn={"sigma_des": sigma_des}), spec, R, 0)
+        obs = torch.randn(R * spec.n_agents, 16, spec.obs_dim)
+        out = L.exploration.adapt(L.actor, obs)
+        assert torch.allclose(out["sigma"], torch.full((R, spec.n_agents), 0.2 * factor))
+        out = L.exploration.adapt(L.actor, obs)
+        assert torch.allclose(out["sigma"], torch.full((R, spec.n_agents), 0.2 * factor**2))
+
+
+def test_sigma_adapts_per_run_agent_on_measured_distance():
+    L = Learner(make_preset("map"), NAV, 1, 0)
+    obs = torch.randn(3, 64, NAV.obs_dim)
+    d = L.exploration.distance(L.actor, obs)
+    assert d.shape == (1, 3) and (d > 0).all()
+    # put σ_des between the agents' distances: agents below grow, above shrink
+    mid = d.median().item()
+    L.exploration.cfg = type(L.exploration.cfg)(sigma0=0.2, sigma_des=mid, alpha=1.01)
+    state = L.gen.get_state()
+    d2 = L.exploration.distance(L.actor, obs)
+    L.gen.set_state(state)
+    sig = L.exploration.adapt(L.actor, obs)["sigma"]
+    expected = torch.where(d2 <= mid, torch.tensor(0.2 * 1.01), torch.tensor(0.2 / 1.01))
+    assert torch.allclose(sig, expected)
+
+
+def test_distance_is_rms_of_probability_difference():
+    L = Learner(make_preset("map"), NAV, 1, 0)
+    obs = torch.randn(3, 8, NAV.obs_dim)
+    state = L.gen.get_state()
+    d = L.exploration.distance(L.actor, obs)
+    L.gen.set_state(state)  # regenerate the same fresh perturbation by hand
+    sig = L.exploration.sigma.reshape(-1, 1, 1)
+    pert = [torch.randn(p.shape, generator=L.gen) * sig + p.detach() for p in L.actor]
+    from macph.learner.networks import mlp_forward
+
+    clean = torch.softmax(mlp_forward([p.detach() for p in L.actor], obs), -1)
+    noisy = torch.softmax(mlp_forward(pert, obs), -1)
+    assert torch.allclose(d, ((clean - noisy) ** 2).mean(dim=(1, 2)).sqrt().reshape(1, 3))
+
+
+def test_perturbation_fixed_within_episode_and_resampled_on_reset(spec):
+    L = Learner(make_preset("map"), spec, 2, 0)
+    obs = _obs(spec, 2, E=(3,))
+    a1, a2 = L.act(obs), L.act(obs)
+    assert np.array_equal(a1, a2)  # deterministic, same perturbation
+    L.reset_noise()
+    a3 = L.act(obs)
+    assert not np.allclose(a1, a3)
+    assert np.array_equal(a3, L.act(obs))
+    greedy = L.act(obs, explore=False)
+    assert not np.allclose(greedy, a3)
+    # per-head probabilities
+    for part in np.split(a3, np.cumsum(spec.act_heads)[:-1], axis=-1):
+        assert np.allclose(part.sum(-1), 1.0, atol=1e-5)
+
+
+def test_perturbation_never_touches_learning_networks(spec):
+    L = Learner(make_preset("map", batch_size=16), spec, 2, 0)
+    snap = [p.detach().clone() for p in L.actor + L.critic + L.actor_target + L.critic_target]
+    L.reset_noise()
+    L.act(_obs(spec, 2))
+    L.exploration.adapt(L.actor, torch.randn(2 * spec.n_agents, 16, spec.obs_dim))
+    for p, s in zip(L.actor + L.critic + L.actor_target + L.critic_target, snap):
+        assert torch.equal(p, s)
+    # the behaviour actor really is perturbed, by about σ on every tensor
+    for pert, p in zip(L.exploration.perturbed, L.actor):
+        assert 0.15 < (pert - p.detach()).std().item() < 0.25
+
+
+def test_behaviour_actor_is_a_snapshot_within_the_episode():
+    """An update mid-episode changes the actor but not the behaviour actor (baselines' perturbed copy)."""
+    L = Learner(make_preset("map", batch_size=16), NAV, 1, 0)
+    obs = _obs(NAV, 1)
+    before = L.act(obs)
+    L.update(FakeBuffer(random_batch(NAV, 1, 16)), 0.4)
+    assert np.array_equal(before, L.act(obs))
+    assert not np.array_equal(L.act(obs, explore=False), before)
+
+
+def test_gumbel_exploration_samples_and_greedy_is_softmax(spec):
+    L = Learner(make_preset("maddpg"), spec, 2, 0)
+    obs = _obs(spec, 2, E=(4,))
+    a1, a2 = L.act(obs), L.act(obs)
+    assert a1.shape == (2, 4, spec.n_agents, spec.act_dim) and a1.dtype == np.float32
+    assert not np.allclose(a1, a2)
+    g1, g2 = L.act(obs, explore=False), L.act(obs, explore=False)
+    assert np.array_equal(g1, g2)
+    for part in np.split(a1, np.cumsum(spec.act_heads)[:-1], axis=-1):
+        assert np.allclose(part.sum(-1), 1.0, atol=1e-5)
+
+
+def test_act_shape_checks():
+    L = Learner(make_preset("maddpg"), NAV, 2, 0)
+    assert L.act(_obs(NAV, 2)).shape == (2, 3, 5)
+    with pytest.raises(ValueError, match="does not match"):
+        L.act(_obs(NAV, 3))
