@@ -5,11 +5,15 @@ filled with random transitions to capacity 50,000; the timed update includes ``b
 ``buffer.update_priorities``.
 
 Besides wall time, the script counts the update's floating-point operations in matrix products
-(``torch.utils.flop_counter`` over one update: forward and backward bmm/baddbmm, which is > 95 % of
-the arithmetic; elementwise work is not counted) and divides them by this machine's measured
-``torch.baddbmm`` rate on the update's own layer shapes. ``ideal ms`` is what the update would take if
-it ran only its matmuls at that rate; ``eff`` = ideal / measured says how much of the time goes into
+(``torch.utils.flop_counter`` over one update: forward and backward bmm/baddbmm, the bulk of the
+arithmetic; elementwise work is not counted) and divides them by this machine's measured
+``torch.bmm`` rate on the update's own layer shapes. ``ideal ms`` is what the update would take if
+it ran only its matmuls at that rate; ``eff`` = ideal / median says how much of the time goes into
 the arithmetic (the rest: elementwise ops, gathers in sampling, sum-tree work, Python and dispatch).
+
+Timings are wall-clock on whatever else the machine runs: with 2 cores shared, intra-op threads
+that get descheduled make single updates many times slower, so read ``min ms`` as the undisturbed
+cost and ``median ms`` as the typical one, and rerun when they differ a lot.
 
 Usage: ``python bench/update_speed.py [--threads T] [--iters K] [--presets a,b] [--runs 1,5]``.
 Target (DESIGN.md): MACPH update at R = 5 <= 60 ms.
@@ -57,7 +61,11 @@ def make_filled_buffer(replay_cfg, R: int, seed: int = 0):
 
 
 def matmul_rate(R: int, reps: int = 30) -> float:
-    """GFLOP/s of torch.baddbmm on the update's layer shapes (G = R·N groups), flop-weighted mix."""
+    """GFLOP/s of torch.bmm on the update's layer shapes (G = R·N groups), flop-weighted mix.
+
+    Each shape's time is its fastest call: on a shared machine the minimum is the least disturbed
+    estimate of what the hardware can do.
+    """
     G = R * SPEC.n_agents
     shapes = [  # (rows, fan_in, fan_out)
         (B, 69, 64), (B, 64, 64), (B, 64, 1),  # critic on [obs, act]
@@ -66,14 +74,16 @@ def matmul_rate(R: int, reps: int = 30) -> float:
     ]
     total_flops, total_t = 0.0, 0.0
     for rows, fi, fo in shapes:
-        x, w, b = torch.randn(G, rows, fi), torch.randn(G, fi, fo), torch.randn(G, 1, fo)
+        x, w = torch.randn(G, rows, fi), torch.randn(G, fi, fo)
         for _ in range(3):
-            torch.baddbmm(b, x, w)
-        t = time.perf_counter()
+            torch.bmm(x, w)
+        best = float("inf")
         for _ in range(reps):
-            torch.baddbmm(b, x, w)
-        total_t += time.perf_counter() - t
-        total_flops += 2.0 * G * rows * fi * fo * reps
+            t = time.perf_counter()
+            torch.bmm(x, w)
+            best = min(best, time.perf_counter() - t)
+        total_t += best
+        total_flops += 2.0 * G * rows * fi * fo
     return total_flops / total_t / 1e9
 
 
@@ -116,6 +126,21 @@ def bench(name: str, R: int, buffers: dict, iters: int) -> dict:
     }
 
 
+def act_us(R: int, name: str, explore: bool, calls: int = 2000) -> float:
+    """Microseconds per ``Learner.act`` call on one observation per run ``[R, N, obs]`` (best of 3)."""
+    learner = Learner(make_preset(name), SPEC, R, seed=0)
+    obs = np.random.default_rng(0).standard_normal((R, SPEC.n_agents, SPEC.obs_dim)).astype(np.float32)
+    for _ in range(200):
+        learner.act(obs, explore)
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(calls):
+            learner.act(obs, explore)
+        best = min(best, (time.perf_counter() - t) / calls)
+    return best * 1e6
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: torch's default)")
@@ -128,21 +153,38 @@ def main() -> None:
     runs = [int(r) for r in args.runs.split(",")]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {platform.processor() or platform.machine()}")
     print(f"N=3 obs=18 act=5 B={B} capacity={CAPACITY}; update includes sample + update_priorities\n")
-    rates = {R: matmul_rate(R) for R in runs}
-    for R in runs:
-        print(f"measured baddbmm rate at R={R}: {rates[R]:.1f} GFLOP/s")
-    print()
-    print(f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}")
+    # The matmul rate is re-measured beside every timed configuration and the best value is used:
+    # a single measurement taken while another process runs would make every ideal time wrong.
+    rates = {R: 0.0 for R in runs}
+    rows = []
     buffers: dict = {}
     for name in args.presets.split(","):
         for R in runs:
+            rates[R] = max(rates[R], matmul_rate(R, reps=10))
             r = bench(name, R, buffers, args.iters)
-            ideal = r["gflop"] / rates[R] * 1e3
-            print(
-                f"{name:<10} {R:>2} {r['median_ms']:>10.1f} {r['min_ms']:>8.1f} {r['buffer_ms']:>10.1f} "
-                f"{r['gflop']:>7.2f} {ideal:>9.1f} {ideal / r['median_ms']:>5.0%}",
-                flush=True,
-            )
+            rates[R] = max(rates[R], matmul_rate(R, reps=10))
+            rows.append((name, R, r))
+            print(f"  {name} R={R}: median {r['median_ms']:.1f} ms", file=sys.stderr, flush=True)
+    for R in runs:
+        print(f"best measured bmm rate at R={R} (G={3 * R} groups): {rates[R]:.1f} GFLOP/s")
+    print()
+    print(f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}")
+    for name, R, r in rows:
+        ideal = r["gflop"] / rates[R] * 1e3
+        print(
+            f"{name:<10} {R:>2} {r['median_ms']:>10.1f} {r['min_ms']:>8.1f} {r['buffer_ms']:>10.1f} "
+            f"{r['gflop']:>7.2f} {ideal:>9.1f} {ideal / r['median_ms']:>5.0%}"
+        )
+    print("\nacting (Learner.act, one world per run), best of 3 x 2000 calls:")
+    for R in runs:
+        g = act_us(R, "maddpg", True)
+        p = act_us(R, "macph", True)
+        greedy = act_us(R, "maddpg", False)
+        print(f"  R={R}: Gumbel {g:.1f} us, APSN {p:.1f} us, greedy {greedy:.1f} us")
+    target = [r for name, R, r in rows if name == "macph" and R == 5]
+    if target:
+        ok = "meets" if target[0]["median_ms"] <= 60 else "misses"
+        print(f"\nMACPH at R=5: {target[0]['median_ms']:.1f} ms median, {ok} the 60 ms target (DESIGN.md)")
 
 
 if __name__ == "__main__":

@@ -14,10 +14,12 @@ One :meth:`Learner.update` (paper Algorithm 1, one iteration for every agent):
    optionally plus clipped Gaussian smoothing noise (MATD3);
 3. critic step on the IS-weighted loss (Eq. 9 MSE or Eq. 16 Huber), per-group per-tensor gradient clip,
    Adam;
-4. every ``policy_delay``-th update: actor step on ``−mean Q_1(o, a with a_i = fresh Gumbel sample of
+4. on updates 0, d, 2d, … (d = ``policy_delay``; MATD3's code trains the actor when
+   ``train_step % 200 == 0``, and its first update, at step 25,600, is one of those): actor step on ``−mean Q_1(o, a with a_i = fresh Gumbel sample of
    actor i) + actor_reg·mean(logits²)`` (the gradient of Eq. 17 through the soft sample) with the
    critic parameters detached, same clip, Adam; then soft target updates (Eqs. 18-19) of all targets;
-5. exploration adaptation (APSN, Eqs. 13-14) on the batch's observations;
+5. exploration adaptation (APSN, Eqs. 13-14) on each agent's own observations in the batch, with the
+   actor as it was before this update's actor step (its clean logits are shared with the actor loss);
 6. ``buffer.update_priorities(indices, |δ|)`` (Eq. 6; twin critics: max of the two |δ|).
 
 Differences from the original (sequential, per-agent TF1) code, all deliberate:
@@ -28,8 +30,15 @@ Differences from the original (sequential, per-agent TF1) code, all deliberate:
   update; batching removes N sequential passes.
 - Within an agent the order is the original's: the critic is stepped first and the actor loss uses the
   *updated* critic.
+- Noise (Gumbel, APSN, target smoothing) comes from one learner generator, drawn in tensors that
+  include the run axis: runs get independent draws, but run r's stream depends on R (its initial
+  networks do not: they come from a per-run generator).
 - Adam's ε is placed as in PyTorch (``m̂ / (sqrt(v̂) + ε)``), TF1 adds ε to ``sqrt(v)`` before the bias
   correction; with ε = 1e-8 this is immaterial.
+
+Threads: the update uses torch's intra-op threads for its matmuls. On a machine whose cores are
+also busy with other processes, ``torch.set_num_threads(1)`` is usually faster: a descheduled OpenMP
+thread stalls every parallel op (see ``bench/update_speed.py --threads``).
 """
 
 from __future__ import annotations
@@ -196,10 +205,19 @@ class Learner:
         self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.N), gens)
         for p in self.actor + self.critic:
             p.requires_grad_(True)
+        # Views sharing the actor's storage, without autograd: the optimiser and load_state_dict
+        # update the parameters in place, so these always show the current actor.
+        self._actor_view = [p.detach() for p in self.actor]
 
-        adam = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8, foreach=True)
-        self.opt_actor = torch.optim.Adam(self.actor, **adam)
-        self.opt_critic = torch.optim.Adam(self.critic, **adam)
+        # Adam is elementwise, so one optimiser over the stacked tensors keeps every group's moments
+        # separate. The fused CPU kernel is ~2.5x faster than foreach on these tensors.
+        adam = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+        try:
+            self.opt_actor = torch.optim.Adam(self.actor, fused=True, **adam)
+            self.opt_critic = torch.optim.Adam(self.critic, fused=True, **adam)
+        except (RuntimeError, ValueError):  # pragma: no cover - a device without a fused kernel
+            self.opt_actor = torch.optim.Adam(self.actor, foreach=True, **adam)
+            self.opt_critic = torch.optim.Adam(self.critic, foreach=True, **adam)
 
         self.gen = torch.Generator()
         self.gen.manual_seed(_seed_of(self.seed, 1 << 20))
@@ -217,20 +235,25 @@ class Learner:
         APSN-perturbed actor); ``explore=False``: per-head softmax of the clean actor (greedy).
         ``*E`` are any extra axes (e.g. worlds per run). float32 numpy in and out.
         """
-        o = torch.as_tensor(obs, dtype=torch.float32)
+        if isinstance(obs, np.ndarray) and obs.dtype == np.float32 and obs.flags.writeable:
+            o = torch.from_numpy(obs)  # no copy
+        else:
+            o = torch.tensor(np.asarray(obs, dtype=np.float32))
         R, N, od = o.shape[0], o.shape[-2], o.shape[-1]
-        if R != self.R or N != self.N or od != self.od:
+        if o.dim() < 3 or R != self.R or N != self.N or od != self.od:
             raise ValueError(f"act: obs shape {tuple(o.shape)} does not match [R={self.R}, *E, N={self.N}, {self.od}]")
         lead = o.shape[1:-2]
         E = int(np.prod(lead)) if lead else 1
-        with torch.inference_mode():
-            x = o.reshape(R, E, N, od).transpose(1, 2).reshape(R * N, E, od)
-            if explore:
-                a = self.exploration.act(self.actor, x)
-            else:
-                a = head_softmax(mlp_forward(self.actor, x), self.heads)
-            out = a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad)
-            return out.contiguous().numpy()
+        # Acting runs every env step: detached parameter views (kept in sync by in-place updates)
+        # need no autograd context, and one world per run needs no transposes.
+        x = o.reshape(R * N, 1, od) if E == 1 else o.reshape(R, E, N, od).transpose(1, 2).reshape(R * N, E, od)
+        if explore:
+            a = self.exploration.act(self._actor_view, x)
+        else:
+            a = head_softmax(mlp_forward(self._actor_view, x), self.heads)
+        if E == 1:
+            return a.reshape(R, *lead, N, self.ad).numpy()
+        return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().numpy()
 
     def reset_noise(self) -> None:
         """Call at every episode start: APSN resamples its behaviour perturbation (no-op for Gumbel)."""

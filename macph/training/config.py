@@ -59,6 +59,8 @@ class TrainConfig:
     """Episodes between checkpoints (also written at the end and on Ctrl-C)."""
     save_buffers: bool = False
     """Include the replay buffers in checkpoints (large; needed for bit-exact resume)."""
+    threads: int = 1
+    """Torch intra-op threads for this process (small networks run fastest on 1; see bench/train_speed.py)."""
     tensorboard: bool = True
     """Write TensorBoard event files (losses, APSN sigma, priority statistics, returns)."""
     learner: LearnerConfig = field(default_factory=lambda: make_preset("macph"))
@@ -69,7 +71,7 @@ class TrainConfig:
             raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
         if self.preset not in PRESETS:
             raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every"):
+        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every", "threads"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.n_agents < 1:

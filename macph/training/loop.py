@@ -102,6 +102,7 @@ class Trainer:
         if cfg.non_stationary and cfg.change_points is None:
             cfg = replace(cfg, change_points=cfg.resolved_change_points)
         self.cfg = cfg
+        torch.set_num_threads(cfg.threads)
         self._prepare_dir(resume, overwrite)
         self.env = make_env(cfg)
         self.spec = self.env.spec

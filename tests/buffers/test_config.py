@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
+import numpy as np
 import pytest
 
 from macph.buffers import CompositeReplay, PrioritisedReplay, ReplayConfig, UniformReplay, make_buffer
@@ -65,3 +67,20 @@ def test_bytes_per_transition_navigation() -> None:
     assert u.bytes_per_transition == 3 * (18 + 5 + 18 + 1 + 1) * 4 == 516
     assert c.bytes_per_transition == 516 + 50  # 3 trees * 2 nodes * 8 B * 2^20 / 1e6
     assert c.nbytes < 3.0e9  # 5 runs at capacity 1e6 fit the 4 GB target
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="needs Linux /proc")
+def test_paper_scale_allocation_is_lazy() -> None:
+    """Building 5 runs at capacity 1e6 (2.8 GB reserved) maps pages only as they fill."""
+
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+    before = rss()
+    buf = make_buffer(ReplayConfig(kind="composite"), 5, 3, 18, 5, seed=0)
+    for t in range(300):
+        x = np.full((5, 3, 18), t, np.float32)
+        buf.add(x, np.zeros((5, 3, 5)), np.zeros((5, 3)), x, np.zeros((5, 3)))
+    buf.sample(256, 0.4)
+    assert rss() - before < 200e6

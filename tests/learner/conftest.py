@@ -53,3 +53,13 @@ class FakeBuffer:
 @pytest.fixture(params=["navigation", "communication"])
 def spec(request) -> EnvSpec:
     return NAV if request.param == "navigation" else COMM
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """Tiny test tensors gain nothing from intra-op threads, and on a shared 2-core machine spinning
+    OpenMP threads make every op slow; restore the setting afterwards (it is process-wide)."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)

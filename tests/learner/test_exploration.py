@@ -114,3 +114,26 @@ def test_act_shape_checks():
     assert L.act(_obs(NAV, 2)).shape == (2, 3, 5)
     with pytest.raises(ValueError, match="does not match"):
         L.act(_obs(NAV, 3))
+
+
+def test_act_accepts_read_only_and_float64_obs_and_returns_fresh_arrays():
+    L = Learner(make_preset("maddpg"), NAV, 2, 0)
+    obs = _obs(NAV, 2)
+    ro = obs.copy()
+    ro.flags.writeable = False
+    a = L.act(ro, explore=False)
+    assert np.array_equal(a, L.act(obs.astype(np.float64), explore=False))
+    a[:] = 0.0  # the caller may overwrite what it got (e.g. failed runs)
+    assert not np.array_equal(a, L.act(obs, explore=False))
+    # extra axes: several worlds per run, and two of them
+    assert L.act(_obs(NAV, 2, E=(2, 3))).shape == (2, 2, 3, 3, 5)
+
+
+@pytest.mark.parametrize("name", ["maddpg", "map"])
+def test_act_over_worlds_matches_act_per_world(name, spec):
+    L = Learner(make_preset(name), spec, 2, 0)
+    obs = _obs(spec, 2, E=(3,))
+    explore = name == "map"  # APSN acting is deterministic, so it can be compared too
+    batched = L.act(obs, explore=explore)
+    for w in range(3):
+        assert np.allclose(batched[:, w], L.act(np.ascontiguousarray(obs[:, w]), explore=explore), atol=1e-6)

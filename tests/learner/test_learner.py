@@ -300,3 +300,30 @@ def test_real_buffers_if_available():
             o = o2
         s = L.update(buf, 0.4)
         assert s["finite"].all()
+
+
+@pytest.mark.parametrize("name, loss", [("maddpg", "mse"), ("mah", "huber"), ("matd3", "mse"), ("macph-td3", "huber")])
+def test_critic_loss_switch_and_is_weights_in_the_update(name, loss):
+    """Q ≡ 0 and Q' ≡ 0 by hand ⇒ δ = −r: the reported loss is mean(w·L(−r)) with the preset's L."""
+    L = _learner(name, R=2)
+    with torch.no_grad():
+        L.critic[-2].zero_()
+        L.critic[-1].zero_()
+    _set_constant_target_critics(L, (0.0,) * L.C)
+    rew = torch.linspace(-3, 3, B).expand(2, 3, B).contiguous()
+    w = torch.linspace(0.1, 1.0, B).expand(2, 3, B).contiguous()
+    buf = FakeBuffer(random_batch(NAV, 2, B, weights=w)).replace(rew=rew)
+    s = L.update(buf, 0.4)
+    per = rew**2 if loss == "mse" else torch.nn.functional.huber_loss(rew, torch.zeros_like(rew), reduction="none", delta=1.0)
+    assert torch.allclose(s["critic_loss"], (w * per).mean(-1), atol=1e-6)
+    assert torch.allclose(buf.priority_calls[-1][1], rew.abs())
+
+
+def test_apsn_sigma_adapts_once_per_update():
+    L = _learner("map", R=2)
+    s = L.update(FakeBuffer(random_batch(NAV, 2, B)), 0.4)
+    up, down = 0.2 * 1.01, 0.2 / 1.01
+    assert torch.all(torch.isclose(s["sigma"], torch.tensor(up)) | torch.isclose(s["sigma"], torch.tensor(down)))
+    assert torch.equal(s["sigma"], L.exploration.sigma)
+    grew = s["apsn_distance"] <= 0.1
+    assert torch.equal(torch.isclose(s["sigma"], torch.tensor(up)), grew)

@@ -88,3 +88,20 @@ def test_target_noise_is_clipped_and_off_at_zero():
     assert add_target_noise(a, 0.0, 0.5, g) is a
     small = add_target_noise(a, 0.2, 0.5, g)
     assert 0.15 < small.std().item() < 0.25 and small.abs().max() <= 0.5
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=st.floats(-50, 50), delta=st.floats(0.05, 5.0))
+def test_huber_properties(x, delta):
+    t = torch.tensor([x, -x], dtype=torch.float64)
+    h = huber(t, delta)
+    assert h[0] == h[1] and h[0] >= 0  # symmetric, non-negative
+    assert h[0] <= 0.5 * x * x + 1e-9  # never above ½δ²
+    if abs(x) > delta:
+        assert abs(h[0].item() - delta * (abs(x) - 0.5 * delta)) < 1e-9
+    else:
+        assert abs(h[0].item() - 0.5 * x * x) < 1e-9
