@@ -91,7 +91,54 @@ class CounterRNG:
         return np.minimum((self.uniform(0.0, 1.0, n) * high).astype(np.int64), high - 1)
 
 
-class BatchedWorld:
+
+@dataclass(frozen=True)
+class _View:
+    """Pickled stand-in for an array attribute that is a view of another attribute of the object."""
+
+    owner: str
+    offset: int
+    shape: tuple
+    strides: tuple
+    dtype: np.dtype
+
+
+class KeepsViews:
+    """Pickling that keeps views as views.
+
+    The world and the scenarios preallocate state arrays and keep reshaped/transposed views of them
+    for the hot path. Plain pickling copies each view into an independent array, so an unpickled world
+    would write to one array and read another. This stores each view as (owner attribute, offset,
+    shape, strides) and rebuilds it on the owner's new buffer.
+    """
+
+    def __getstate__(self) -> dict:
+        owners = {id(v): k for k, v in self.__dict__.items() if isinstance(v, np.ndarray) and v.base is None}
+        state = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, np.ndarray) and v.base is not None:
+                base = v.base
+                while isinstance(base, np.ndarray) and base.base is not None:
+                    base = base.base
+                name = owners.get(id(base))
+                if name is None:  # a view of a temporary nobody else holds: a copy is the same
+                    state[k] = v
+                    continue
+                off = v.__array_interface__["data"][0] - base.__array_interface__["data"][0]
+                state[k] = _View(name, off, v.shape, v.strides, v.dtype)
+            else:
+                state[k] = v
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update({k: v for k, v in state.items() if not isinstance(v, _View)})
+        for k, v in state.items():
+            if isinstance(v, _View):
+                owner = self.__dict__[v.owner]
+                self.__dict__[k] = np.ndarray(v.shape, v.dtype, buffer=owner, offset=v.offset, strides=v.strides)
+
+
+class BatchedWorld(KeepsViews):
     """W lockstep worlds of N movable agents, L landmarks and K obstacle slots.
 
     State (float64, world axis last):
@@ -130,9 +177,6 @@ class BatchedWorld:
         self.Pp = np.zeros((2, E, W))
         self.Vp = np.zeros((2, N, W))
         self.Cp = np.zeros((dim_c, N, W))
-        self.pos = self.Pp.transpose(2, 1, 0)
-        self.vel = self.Vp.transpose(2, 1, 0)
-        self.comm = self.Cp.transpose(2, 1, 0)
         self.size = np.concatenate([np.full(N, agent_size), np.full(L, 0.05), np.full(K, 0.2)])
         self.mass = np.ones(N)
         self.collide = np.concatenate([np.full(N, agents_collide), np.zeros(L, bool), np.zeros(K, bool)])
@@ -153,12 +197,20 @@ class BatchedWorld:
         self.d2 = np.zeros((E, N, W))
         self.dist = np.zeros((E, N, W))
         self._sq = np.zeros((2, E, N, W))
-        self._rel_flat = self.rel.reshape(2, E * N, W)
-        self.d2_flat = self.d2.reshape(E * N, W)
-        self._dist_flat = self.dist.reshape(E * N, W)
+        self._make_views()
         self._dv = np.zeros((2, N, W))
         self._tmp = np.zeros((2, N, W))
         self.set_pairs()
+
+    def _make_views(self) -> None:
+        """(Re)create the views that alias the state arrays (pickling would turn them into copies)."""
+        E, N, W = self.E, self.N, self.W
+        self.pos = self.Pp.transpose(2, 1, 0)
+        self.vel = self.Vp.transpose(2, 1, 0)
+        self.comm = self.Cp.transpose(2, 1, 0)
+        self._rel_flat = self.rel.reshape(2, E * N, W)
+        self.d2_flat = self.d2.reshape(E * N, W)
+        self._dist_flat = self.dist.reshape(E * N, W)
 
     # -- configuration (episode boundaries only) -----------------------------------------------
     def set_obstacles(self, positions: np.ndarray, radius: float, penalty: float, push_all: bool) -> None:

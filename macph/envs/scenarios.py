@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import BatchedWorld, CounterRNG
+from .core import BatchedWorld, CounterRNG, KeepsViews
 
 __all__ = ["Scenario", "Navigation", "Communication", "LANDMARK_COLORS", "SCENARIOS"]
 
@@ -23,7 +23,7 @@ LANDMARK_COLORS = np.array([[0.75, 0.25, 0.25], [0.25, 0.75, 0.25], [0.25, 0.25,
 """simple_reference landmark colours (red, green, blue), ``[3, 3]``."""
 
 
-class Scenario:
+class Scenario(KeepsViews):
     """Base: entity layout plus the vectorised reset / observe / reward of one scenario."""
 
     name: str = ""
@@ -63,10 +63,16 @@ class Scenario:
         self.r_zero = self.r_extra + self.n_extra
         self.C = self.r_zero + 1
         self.F = np.zeros((self.C, N, W), dtype=np.float32)
-        self._F_flat = self.F.reshape(self.C * N, W)
-        self._F_rel = self.F[self.r_rel : self.r_extra].reshape(2, E, N, W)
+        self._make_views()
         self.goal = np.zeros((W, N), dtype=np.int64)
         self.set_obstacle_view(world, False)
+
+    def _make_views(self) -> None:
+        """(Re)create the views that alias ``F`` (pickling would turn them into copies)."""
+        _, N, W = self.F.shape
+        E = (self.r_extra - self.r_rel) // 2
+        self._F_flat = self.F.reshape(self.C * N, W)
+        self._F_rel = self.F[self.r_rel : self.r_extra].reshape(2, E, N, W)
 
     def rel_rows(self, e: int, world: BatchedWorld) -> list[int]:
         """Feature rows of ``pos_e - pos_i`` (x, y)."""

@@ -74,7 +74,10 @@ class LearnerConfig:
     hidden: int = 64
     """Units per hidden layer of every actor and critic MLP."""
     n_layers: int = 2
-    """Number of hidden ReLU layers (the output layer is linear)."""
+    """Number of hidden layers (the output layer is linear)."""
+    activation: Literal["relu", "tanh"] = "relu"
+    """Hidden-layer nonlinearity of every actor and critic MLP: ``relu`` (MADDPG, the paper) or ``tanh``
+    (BenchMARL's default MLPs; see docs/speed.md)."""
     batch_size: int = 1024
     """Transitions per minibatch per (run, learning agent), |B|."""
     grad_clip: float = 0.5
@@ -102,6 +105,11 @@ class LearnerConfig:
     """Critic regression loss, IS-weighted: ``mse`` (paper Eq. 9) or ``huber`` (Eq. 16)."""
     huber_delta: float = 1.0
     """Threshold Δ of the Huber loss (Eq. 15)."""
+    update_threads: int = 0
+    """Torch intra-op threads used inside :meth:`~macph.learner.learner.Learner.update` only (restored
+    afterwards); 0 = keep the process's setting (``TrainConfig.threads``). Acting runs tiny ops that are
+    fastest on 1 thread while the update's batched matmuls gain from 2 (bench/train_speed.py,
+    docs/speed.md). Changes only the wall clock (results agree to floating-point rounding)."""
     replay: ReplayConfig = field(default_factory=_default_replay)
     """Replay buffer (uniform | prioritised | composite), built by ``macph.buffers.make_buffer``."""
 
@@ -117,6 +125,10 @@ class LearnerConfig:
             _fail(c, "hidden", self.hidden, "a positive int")
         if not (isinstance(self.n_layers, int) and self.n_layers > 0):
             _fail(c, "n_layers", self.n_layers, "a positive int")
+        if self.activation not in ("relu", "tanh"):
+            _fail(c, "activation", self.activation, "'relu' or 'tanh'")
+        if not (isinstance(self.update_threads, int) and not isinstance(self.update_threads, bool) and self.update_threads >= 0):
+            _fail(c, "update_threads", self.update_threads, "an int >= 0")
         if not (isinstance(self.batch_size, int) and self.batch_size > 0):
             _fail(c, "batch_size", self.batch_size, "a positive int")
         if not self.grad_clip > 0:

@@ -39,6 +39,8 @@ class TrainConfig:
     """Base seed; run r uses the seeds derived from (seed, r), recorded in meta.json."""
     convention: Literal["mpe", "pettingzoo"] = "mpe"
     """Physics/reward convention: mpe = the original MPE (the paper's), pettingzoo = Farama mpe2 v3."""
+    envs_per_run: int = 1
+    """Worlds per run stepped together (E); with E > 1 each recorded episode is the mean of E parallel episodes."""
     n_agents: int = 3
     """Agents (and landmarks) in navigation; communication always has 2 agents."""
     episode_length: int = 25
@@ -50,7 +52,9 @@ class TrainConfig:
     learning_starts: int | None = None
     """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
     update_every: int = 100
-    """Env steps between updates (each update trains every agent once)."""
+    """Lockstep env steps between update rounds (the original: one update per agent every 100 steps)."""
+    updates_per_round: int = 1
+    """Updates per round (each trains every agent once); >1 for BenchMARL-style schedules."""
     eval_every: int = 500
     """Episodes per evaluation point (mean team return of the training episodes since the last point)."""
     greedy_eval_episodes: int = 0
@@ -71,7 +75,7 @@ class TrainConfig:
             raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
         if self.preset not in PRESETS:
             raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every", "threads"):
+        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every", "threads", "envs_per_run", "updates_per_round"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.n_agents < 1:

@@ -42,6 +42,8 @@ from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_
 from macph.training.config import TrainConfig, dump_config, load_config, replace
 
 CHECKPOINT = "checkpoint.pt"
+TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
+"""Wall-clock split of the loop kept in ``Trainer.timer`` (seconds; update includes sampling and priorities)."""
 
 
 class RunDirError(RuntimeError):
@@ -75,7 +77,7 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
         kwargs["schedule"] = Schedule(cfg.resolved_change_points, paper.phases, paper.seed)
     return make_vec_env(
         cfg.scenario,
-        num_worlds=cfg.runs if num_worlds is None else num_worlds,
+        num_worlds=cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds,
         seed=cfg.seed if seed is None else seed,
         convention=cfg.convention,
         episode_length=cfg.episode_length,
@@ -116,6 +118,7 @@ class Trainer:
         self._stats: dict[str, list[np.ndarray]] = {}
         self._stop = False
         self._writer = None
+        self.timer: dict[str, float] = dict.fromkeys(TIMED_PHASES, 0.0)
         if resume:
             self._restore()
         else:
@@ -220,8 +223,10 @@ class Trainer:
             raise KeyboardInterrupt
         self._stop = True
 
-    def train(self) -> str:
-        """Train until ``cfg.episodes``; returns the final status (done / interrupted)."""
+    def train(self, until: int | None = None) -> str:
+        """Train until ``cfg.episodes`` (or stop early at episode ``until`` with a checkpoint).
+
+        Returns the status: done, interrupted (Ctrl-C) or paused (``until`` reached)."""
         cfg = self.cfg
         old_handler = signal.signal(signal.SIGINT, self._request_stop)
         bar = None
@@ -230,7 +235,7 @@ class Trainer:
 
             bar = tqdm(total=cfg.episodes, initial=self.state.episode, unit="ep", dynamic_ncols=True, file=sys.stderr)
         try:
-            status = self._loop(bar)
+            status = self._loop(bar, cfg.episodes if until is None else min(until, cfg.episodes))
         finally:
             signal.signal(signal.SIGINT, old_handler)
             if bar is not None:
@@ -239,13 +244,15 @@ class Trainer:
                 self._writer.close()
         return status
 
-    def _loop(self, bar) -> str:
+    def _loop(self, bar, until: int) -> str:
         cfg, env, learner, buffer = self.cfg, self.env, self.learner, self.buffer
-        R, N = cfg.runs, self.spec.n_agents
+        R, E, N = cfg.runs, cfg.envs_per_run, self.spec.n_agents
         done_flags = np.zeros((R, N), dtype=np.float32)
         ep_ret = np.zeros(R, dtype=np.float64)
         starts = cfg.learning_start_transitions
-        while self.state.episode < cfg.episodes:
+        timer = self.timer
+        clock = time.perf_counter
+        while self.state.episode < until:
             if self._stop:
                 self.checkpoint()
                 self._write_meta("interrupted")
@@ -255,23 +262,47 @@ class Trainer:
                 )
                 return "interrupted"
             ep = self.state.episode
+            t0 = clock()
             obs = env.reset(ep)
             learner.reset_noise()
             ep_ret[:] = 0.0
+            t1 = clock()
+            timer["world"] += t1 - t0
             for _ in range(cfg.episode_length):
-                act = learner.act(obs)
+                act = learner.act(obs if E == 1 else obs.reshape(R, E, N, -1))
+                if E > 1:
+                    act = act.reshape(R * E, N, -1)
+                if not np.isfinite(act).all():
+                    self._fail_runs(~np.isfinite(act.reshape(R, -1)).all(axis=1), "actions")
                 if self.failed:
-                    act[list(self.failed)] = 0.0
+                    act.reshape(R, E, N, -1)[list(self.failed)] = 0.0
+                t2 = clock()
                 next_obs, rew, _ = env.step(act)
-                buffer.add(obs, act, rew, next_obs, done_flags)
-                ep_ret += rew.mean(axis=1)
+                t3 = clock()
+                if E == 1:
+                    buffer.add(obs, act, rew, next_obs, done_flags)
+                    ep_ret += rew.mean(axis=1)
+                else:  # one transition per run per add: E adds per lockstep step
+                    o, a, r_, o2 = (x.reshape(R, E, *x.shape[1:]) for x in (obs, act, rew, next_obs))
+                    for e in range(E):
+                        buffer.add(o[:, e], a[:, e], r_[:, e], o2[:, e], done_flags)
+                    ep_ret += r_.mean(axis=(1, 2))
                 obs = next_obs
+                t4 = clock()
+                timer["acting"] += t2 - t1
+                timer["world"] += t3 - t2
+                timer["buffer_add"] += t4 - t3
+                t1 = t4
                 self.state.steps += 1
                 if self.state.steps % cfg.update_every == 0 and len(buffer) >= starts:
                     beta = self._beta()
-                    stats = learner.update(buffer, beta)
-                    self.state.updates += 1
-                    self._collect(stats)
+                    for _ in range(cfg.updates_per_round):
+                        stats = learner.update(buffer, beta)
+                        self.state.updates += 1
+                        self._collect(stats)
+                    t1 = clock()
+                    timer["update"] += t1 - t4
+            t5 = clock()
             self.returns[:, ep] = ep_ret
             if self.failed:
                 self.returns[list(self.failed), ep] = np.nan
@@ -284,6 +315,11 @@ class Trainer:
                 bar.update(1)
                 if self.state.episode % cfg.eval_every == 0:
                     bar.set_postfix(eval=f"{self._last_eval:.2f}", refresh=False)
+            timer["logging"] += clock() - t5
+        if self.state.episode < cfg.episodes:
+            self.checkpoint()
+            self._write_meta("paused")
+            return "paused"
         self._finish()
         return "done"
 
@@ -295,24 +331,28 @@ class Trainer:
 
     def _collect(self, stats: dict[str, torch.Tensor]) -> None:
         finite = stats.get("finite")
-        if finite is not None:
-            finite = finite.detach().cpu().numpy().astype(bool)
-            for r in np.flatnonzero(~finite):
-                if int(r) in self.failed:
-                    continue
+        if finite is not None and not bool(finite.all()):
+            bad_runs = ~finite.detach().cpu().numpy().astype(bool)
+            for r in np.flatnonzero(bad_runs):
                 bad = [k for k, v in stats.items() if k != "finite" and not torch.isfinite(v[r]).all()]
-                what = ", ".join(bad) or "parameters"
-                msg = f"non-finite {what} at step {self.state.steps} (update {self.state.updates})"
-                self.failed[int(r)] = msg
-                self.log(
-                    f"error: run {r} stopped: {msg}; its last good state is {CHECKPOINT} "
-                    f"(kept as checkpoint.run{r}-last-good.pt); the other runs go on"
-                )
-                self._keep_last_good(int(r))
+                self._fail_runs(np.arange(self.cfg.runs) == r, ", ".join(bad) or "parameters")
         for k, v in stats.items():
             if k == "finite":
                 continue
             self._stats.setdefault(k, []).append(v.detach().float().cpu().numpy())
+
+    def _fail_runs(self, mask: np.ndarray, what: str) -> None:
+        """Stop the runs in ``mask`` (non-finite ``what``): message, last good checkpoint kept."""
+        for r in map(int, np.flatnonzero(mask)):
+            if r in self.failed:
+                continue
+            msg = f"non-finite {what} at step {self.state.steps} (episode {self.state.episode}, update {self.state.updates})"
+            self.failed[r] = msg
+            self.log(
+                f"error: run {r} stopped: {msg}; its last good state is kept as "
+                f"checkpoint.run{r}-last-good.pt; the other runs go on"
+            )
+            self._keep_last_good(r)
 
     def _keep_last_good(self, run: int) -> None:
         src = self.out / CHECKPOINT
@@ -342,7 +382,7 @@ class Trainer:
         """Mean team return per run of ``episodes`` greedy (noise-free) episodes, in the phase of
         ``phase_episode`` (default: the current episode). Uses its own world so training is untouched."""
         cfg = self.cfg
-        env = make_env(cfg, seed=cfg.seed + 7_919)
+        env = make_env(cfg, num_worlds=cfg.runs, seed=cfg.seed + 7_919)
         ep_idx = self.state.episode if phase_episode is None else phase_episode
         total = np.zeros(cfg.runs)
         for _ in range(episodes):
@@ -457,6 +497,10 @@ class Trainer:
                 seg = curve[:, max(a, b - w) : b]
                 if seg.size:
                     lines.append(f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: {np.nanmean(seg):.2f}")
+        spent = sum(self.timer.values())
+        if spent > 0:
+            lines.append("- wall clock of this session's loop: " + ", ".join(
+                f"{k} {v:.1f} s ({100 * v / spent:.0f}%)" for k, v in self.timer.items()))
         if self.failed:
             lines += ["", "Stopped runs:"] + [f"- run {r}: {m}" for r, m in sorted(self.failed.items())]
         lines += ["", "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt"]

@@ -1,0 +1,358 @@
+"""End-to-end training speed: the real ``Trainer`` loop, paper schedule, timed after learning starts.
+
+What it measures (each configuration in its own subprocess, so peak memory and thread settings are
+per configuration):
+
+- ``Trainer.train()`` of ``preset`` on ``scenario`` with R runs, the paper's schedule (Table 1: one
+  update of every agent every 100 lockstep steps, B = 1024, |D| = 1e6, learning starts after
+  1024 episodes = 25,600 transitions per run). The first ``--fill`` episodes fill the buffer (no
+  updates); the next ``--timed`` episodes are the *learning regime* that is timed.
+- the wall clock split by phase: the loop's own ``Trainer.timer`` (world, acting, buffer_add,
+  update, logging), with ``update`` split further by wrapping the buffer's ``sample`` and
+  ``update_priorities`` (so: sampling, the learner's arithmetic, priority updates). Checkpoints are
+  timed separately and projected at the paper's cadence (one per 1000 episodes), because the timed
+  stretch always ends with one.
+- the projection to the paper's episode count (navigation 60k, communication 30k):
+  ``1024 × fill s/episode + (episodes − 1024) × learning s/episode + checkpoints``.
+- peak memory (``ru_maxrss`` of the subprocess) and what a *full* buffer would cost at
+  |D| = 1e6 (``buffer.bytes_per_transition × R × 1e6``; the ring is mapped lazily, so a short run
+  only touches what it filled).
+
+``--compare`` (default on) also trains the same 5 seeds one after another (5 × R = 1) and prints
+the ratio sequential / lockstep, measured in the same invocation. ``--benchmarl`` times the
+configuration matching BenchMARL's MADDPG defaults (see docs/speed.md) and reports seconds per
+100,000 frames beside BenchMARL's measured 171 s.
+
+Timings are wall clock on a machine shared with other processes: every configuration is run
+``--repeat`` times and min and median are printed; compare ratios measured in the same invocation.
+
+Usage::
+
+    python bench/train_speed.py                       # everything (about 10 minutes on 2 cores)
+    python bench/train_speed.py --quick               # shorter fill and stretch, MACPH only
+    python bench/train_speed.py --presets macph --scenarios navigation --runs 5 --repeat 3
+    python bench/train_speed.py --only-benchmarl      # just the BenchMARL-shaped config
+    python bench/train_speed.py --threads 2 --update-threads 2   # thread settings (see docs/speed.md)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+PAPER_EPISODES = {"navigation": 60_000, "communication": 30_000}
+PAPER_FILL = 1024  # episodes before the first update (batch 1024 × 25 steps)
+BENCHMARL_REF_S = 171.0  # BenchMARL MADDPG on VMAS simple_spread, 2-core machine, s per 100k frames
+
+
+# ---------------------------------------------------------------------------------------- one run
+def _overrides(args: dict) -> dict:
+    ov = {
+        "runs": args["runs"],
+        "seed": args["seed"],
+        "episodes": args["fill"] + args["timed"],
+        "tensorboard": False,
+        "threads": args["threads"],
+        "learning_starts": args["fill"] * args.get("episode_length", 25),
+    }
+    if args.get("update_threads"):
+        ov["learner.update_threads"] = args["update_threads"]
+    ov.update(args.get("extra", {}))
+    return ov
+
+
+def measure_one(args: dict) -> dict:
+    """Train one configuration in this process and return its timings (called in a subprocess)."""
+    import numpy as np
+    import torch
+
+    from macph.training.config import build_config
+    from macph.training.loop import Trainer
+
+    cfg = build_config(args["preset"], args["scenario"], overrides=_overrides(args))
+    clock = time.perf_counter
+    with tempfile.TemporaryDirectory() as tmp:
+        tr = Trainer(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
+        torch.set_num_threads(args["threads"])  # the Trainer sets cfg.threads; keep it explicit
+        learner, buffer = tr.learner, tr.buffer
+        sub = {"sample": 0.0, "priorities": 0.0, "ckpt": 0.0}
+        marks: dict = {}
+        n_upd = [0]
+        n_ckpt = [0]
+
+        def wrap(obj, name, key):
+            fn = getattr(obj, name)
+
+            def timed(*a, **k):
+                t = clock()
+                try:
+                    return fn(*a, **k)
+                finally:
+                    sub[key] += clock() - t
+
+            setattr(obj, name, timed)
+
+        wrap(buffer, "sample", "sample")
+        wrap(buffer, "update_priorities", "priorities")
+        upd = learner.update
+
+        def update(*a, **k):
+            if not marks:  # the first update: the learning regime starts here
+                marks.update(t=clock(), steps=tr.state.steps, timer=dict(tr.timer), sub=dict(sub))
+            n_upd[0] += 1
+            return upd(*a, **k)
+
+        learner.update = update
+        ckpt = tr.checkpoint
+
+        def checkpoint():
+            t = clock()
+            ckpt()
+            sub["ckpt"] += clock() - t
+            n_ckpt[0] += 1
+
+        tr.checkpoint = checkpoint
+        t0 = clock()
+        tr.train()
+        t_end = clock()
+        if not marks:
+            raise RuntimeError("no update happened: the timed stretch is too short")
+        steps = tr.state.steps - marks["steps"]
+        E = cfg.envs_per_run
+        L = cfg.episode_length
+        learn = {k: tr.timer[k] - marks["timer"][k] for k in tr.timer}
+        for k in ("sample", "priorities", "ckpt"):
+            learn[k] = sub[k] - marks["sub"][k]
+        ck_learn = learn.pop("ckpt")
+        learn["logging"] -= ck_learn  # the stretch's final checkpoint is projected separately
+        learn["update"] -= learn["sample"] + learn["priorities"]
+        learn_wall = sum(learn.values())
+        fill_wall = sum(marks["timer"].values()) - marks["sub"]["ckpt"]
+        fill_steps = marks["steps"]
+        out = {
+            "preset": args["preset"],
+            "scenario": args["scenario"],
+            "runs": cfg.runs,
+            "threads": args["threads"],
+            "update_threads": args.get("update_threads", 0),
+            "seed": args["seed"],
+            "fill_s_per_step": fill_wall / max(1, fill_steps),
+            "learn_s_per_step": learn_wall / steps,
+            "learn_split_s_per_step": {k: v / steps for k, v in learn.items()},
+            "updates": n_upd[0],
+            "update_rounds_timed": steps // cfg.update_every,
+            "ckpt_s": sub["ckpt"] / max(1, n_ckpt[0]),
+            "episode_length": L,
+            "envs_per_run": E,
+            "update_every": cfg.update_every,
+            "updates_per_round": cfg.updates_per_round,
+            "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "buffer_bytes_per_transition": buffer.bytes_per_transition,
+            "buffer_full_gb": buffer.bytes_per_transition * cfg.runs * cfg.learner.replay.capacity / 1e9,
+            "capacity": cfg.learner.replay.capacity,
+            "wall_total_s": t_end - t0,
+            "mean_return": float(np.nanmean(tr.returns[:, -min(100, args["timed"]) :])),
+        }
+        # update time per update (arithmetic + sampling + priorities), from the learning regime
+        u = learn["update"] + learn["sample"] + learn["priorities"]
+        out["update_ms"] = 1e3 * u / max(1, n_upd[0])
+        out["collect_s_per_step"] = (learn["world"] + learn["acting"] + learn["buffer_add"] + learn["logging"]) / steps
+    return out
+
+
+def run_sub(args: dict) -> dict:
+    """Run :func:`measure_one` in a fresh interpreter (own peak memory, own thread pool)."""
+    env = dict(os.environ)
+    env.setdefault("OMP_NUM_THREADS", str(max(args["threads"], args.get("update_threads") or 0)))
+    p = subprocess.run(
+        [sys.executable, __file__, "--one", json.dumps(args)], capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    if p.returncode != 0:
+        raise RuntimeError(f"measurement failed for {args}:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------------------- projection
+def project(r: dict, episodes: int, fill: int = PAPER_FILL, ckpt_every: int = 1000) -> float:
+    """Projected wall clock (s) of a paper-length training from one measurement."""
+    L = r["episode_length"]
+    return (
+        fill * L * r["fill_s_per_step"]
+        + (episodes - fill) * L * r["learn_s_per_step"]
+        + (episodes // ckpt_every) * r["ckpt_s"]
+    )
+
+
+def fmt_split(r: dict) -> str:
+    s = r["learn_split_s_per_step"]
+    tot = sum(s.values())
+    keys = ("world", "acting", "buffer_add", "sample", "update", "priorities", "logging")
+    return " ".join(f"{100 * s[k] / tot:>5.1f}" for k in keys)
+
+
+def median_min(xs: list[float]) -> tuple[float, float]:
+    return statistics.median(xs), min(xs)
+
+
+# ---------------------------------------------------------------------------------------- main
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--one", help=argparse.SUPPRESS)
+    ap.add_argument("--presets", default="ddpg,maddpg,matd3,macph")
+    ap.add_argument("--scenarios", default="navigation,communication")
+    ap.add_argument("--runs", default="1,5")
+    ap.add_argument("--fill", type=int, default=PAPER_FILL, help="episodes before learning (paper: 1024)")
+    ap.add_argument("--timed", type=int, default=300, help="episodes timed in the learning regime")
+    ap.add_argument("--repeat", type=int, default=1, help="repetitions of each configuration (min and median)")
+    ap.add_argument("--threads", type=int, default=1, help="TrainConfig.threads (torch intra-op threads)")
+    ap.add_argument("--update-threads", type=int, default=0, help="learner.update_threads (0: same as --threads)")
+    ap.add_argument("--no-compare", action="store_true", help="skip 5 runs lockstep vs one after another")
+    ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
+    ap.add_argument("--only-benchmarl", action="store_true")
+    ap.add_argument("--benchmarl-iterations", type=int, default=2, help="timed BenchMARL iterations (6000 frames each)")
+    ap.add_argument("--quick", action="store_true", help="fill 200, timed 200, MACPH only")
+    ap.add_argument("--json", help="also write all measurements to this file")
+    args = ap.parse_args()
+    if args.one:
+        print(json.dumps(measure_one(json.loads(args.one))))
+        return
+    if args.quick:
+        args.fill, args.timed, args.presets = 200, 200, "macph"
+    base = dict(fill=args.fill, timed=args.timed, threads=args.threads, update_threads=args.update_threads, seed=0)
+    import torch
+
+    print(f"# train_speed: torch {torch.__version__}, {os.cpu_count()} CPUs, threads {args.threads}"
+          f"{f' (update {args.update_threads})' if args.update_threads else ''}, fill {args.fill} ep, "
+          f"timed {args.timed} ep, repeat {args.repeat}; {time.strftime('%Y-%m-%d %H:%M')}")
+    results: dict = {"args": vars(args), "table": [], "compare": None, "benchmarl": None}
+
+    if not args.only_benchmarl:
+        rows = []
+        for scen in args.scenarios.split(","):
+            for preset in args.presets.split(","):
+                for R in (int(x) for x in args.runs.split(",")):
+                    reps = []
+                    for k in range(args.repeat):
+                        reps.append(run_sub({**base, "preset": preset, "scenario": scen, "runs": R}))
+                        print(f"  {preset} {scen} R={R} rep {k}: {1e6 * reps[-1]['learn_s_per_step']:.0f} us/step",
+                              file=sys.stderr, flush=True)
+                    rows.append(reps)
+                    results["table"].append(reps)
+        print("\n## Training speed, paper schedule (learning regime; projected to the paper's episodes)\n")
+        print("| preset | scenario | R | us/step learn (med, min) | update ms | projected min (med, min) "
+              "| split % world acting add sample update prio log | peak RSS MB | full |D|=1e6 GB |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for reps in rows:
+            r0 = reps[0]
+            med, mn = median_min([r["learn_s_per_step"] for r in reps])
+            pm, pmin = median_min([project(r, PAPER_EPISODES[r["scenario"]]) for r in reps])
+            best = min(reps, key=lambda r: r["learn_s_per_step"])
+            print(f"| {r0['preset']} | {r0['scenario']} | {r0['runs']} | {1e6 * med:.0f}, {1e6 * mn:.0f} "
+                  f"| {statistics.median(r['update_ms'] for r in reps):.1f} | {pm / 60:.1f}, {pmin / 60:.1f} "
+                  f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {r0['buffer_full_gb']:.2f} |")
+        tgt = [reps for reps in rows if reps[0]["preset"] == "macph" and reps[0]["scenario"] == "navigation"
+               and reps[0]["runs"] == 5]
+        if tgt:
+            pm = statistics.median(project(r, 60_000) for r in tgt[0])
+            print(f"\nTarget: MACPH navigation, 5 runs, 60k episodes <= 20 min: projected {pm / 60:.1f} min "
+                  f"({'meets' if pm <= 1200 else 'misses'}); full buffers {tgt[0][0]['buffer_full_gb']:.2f} GB "
+                  f"+ the process (peak RSS here {tgt[0][0]['maxrss_mb']:.0f} MB with "
+                  f"{args.fill + args.timed} episodes stored)")
+
+    if not args.no_compare and not args.only_benchmarl:
+        preset = "macph" if "macph" in args.presets else args.presets.split(",")[0]
+        scen = args.scenarios.split(",")[0]
+        ratios, lock_t, seq_t = [], [], []
+        for k in range(args.repeat):
+            lock = project(run_sub({**base, "preset": preset, "scenario": scen, "runs": 5}), PAPER_EPISODES[scen])
+            seq = sum(
+                project(run_sub({**base, "preset": preset, "scenario": scen, "runs": 1, "seed": s}), PAPER_EPISODES[scen])
+                for s in range(5)
+            )
+            ratios.append(seq / lock)
+            lock_t.append(lock)
+            seq_t.append(seq)
+            print(f"  compare rep {k}: lockstep {lock / 60:.1f} min, sequential {seq / 60:.1f} min", file=sys.stderr)
+        results["compare"] = {"ratios": ratios, "lockstep_s": lock_t, "sequential_s": seq_t}
+        print(f"\n## 5 runs in lockstep vs the same 5 runs one after another ({preset}, {scen}, projected)\n")
+        print("| | lockstep R=5 (min) | 5 × R=1 sequential (min) | ratio (med, min) |")
+        print("|---|---|---|---|")
+        print(f"| {preset} {scen} | {statistics.median(lock_t) / 60:.1f} | {statistics.median(seq_t) / 60:.1f} "
+              f"| {statistics.median(ratios):.2f}×, {min(ratios):.2f}× |")
+        print(f"Target >= 3×: {'meets' if statistics.median(ratios) >= 3 else 'misses'}")
+
+    if not args.no_benchmarl or args.only_benchmarl:
+        print_benchmarl(args, results)
+
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+
+
+BENCHMARL_OVERRIDES = {
+    # BenchMARL MADDPG defaults (benchmarl/conf/algorithm/maddpg.yaml, experiment/base_experiment.yaml)
+    "envs_per_run": 10,  # off_policy_n_envs_per_worker: 10
+    "episode_length": 100,  # max_n_frames per episode (VMAS max_steps 100)
+    "update_every": 600,  # off_policy_collected_frames_per_batch 6000 = 10 envs x 600 steps
+    "updates_per_round": 1000,  # off_policy_n_optimizer_steps
+    "learner.batch_size": 128,  # off_policy_train_batch_size
+    "learner.hidden": 256,  # mlp num_cells [256, 256]
+    "learner.activation": "tanh",  # layer_class Linear, activation_class Tanh
+    "learner.gamma": 0.99,
+    "learner.tau": 0.005,  # polyak_tau
+    "learner.lr": 5e-5,
+    "learner.replay.capacity": 1_000_000,  # replay_buffer_memory_size
+}
+
+
+def benchmarl_args(args, iterations: int) -> dict:
+    frames_per_iter = 6000
+    steps_per_iter = frames_per_iter // BENCHMARL_OVERRIDES["envs_per_run"]
+    ep_len = BENCHMARL_OVERRIDES["episode_length"]
+    # fill = one iteration (6000 frames), then `iterations` timed iterations
+    fill_ep = steps_per_iter // ep_len
+    return dict(
+        preset="maddpg", scenario="navigation", runs=1, seed=0, threads=args.threads,
+        update_threads=args.update_threads, fill=fill_ep, timed=iterations * steps_per_iter // ep_len,
+        episode_length=ep_len, extra={**BENCHMARL_OVERRIDES, "learning_starts": frames_per_iter,
+                                      "checkpoint_every": 10**6, "eval_every": 10},
+    )
+
+
+def print_benchmarl(args, results) -> None:
+    reps = []
+    for k in range(args.repeat):
+        reps.append(run_sub(benchmarl_args(args, args.benchmarl_iterations)))
+        print(f"  benchmarl rep {k}: {reps[-1]['update_ms']:.2f} ms/update", file=sys.stderr, flush=True)
+    frames = 100_000
+    per = []
+    for r in reps:
+        E = r["envs_per_run"]
+        steps = frames / E
+        updates = frames / (E * r["update_every"]) * r["updates_per_round"]
+        per.append(steps * r["collect_s_per_step"] + updates * r["update_ms"] / 1e3)
+    r = min(reps, key=lambda r: r["update_ms"])
+    results["benchmarl"] = {"reps": reps, "s_per_100k_frames": per}
+    med, mn = median_min(per)
+    print("\n## BenchMARL MADDPG-shaped work (10 envs, 100-step episodes, 6000 frames/iteration, 1000 steps "
+          "of batch 128, 256x256 tanh, |D| 1e6)\n")
+    print("| | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |")
+    print("|---|---|---|---|---|")
+    coll = 100_000 / r["envs_per_run"] * r["collect_s_per_step"]
+    print(f"| macph maddpg | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
+          f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |")
+    print(f"Target >= 3× less than {BENCHMARL_REF_S:.0f} s: {'meets' if BENCHMARL_REF_S / med >= 3 else 'misses'}")
+
+
+if __name__ == "__main__":
+    main()
