@@ -1,0 +1,48 @@
+"""`macph reproduce` on a tiny scale: trains, reports, and a second call trains nothing."""
+
+import json
+
+from typer.testing import CliRunner
+
+from macph.cli import app
+from macph.experiments.protocols import PROTOCOLS
+from macph.experiments.runner import scaled_overrides
+
+runner = CliRunner()
+
+
+def test_scaled_overrides_shrink_protocol_consistently():
+    proto = PROTOCOLS["table4"]
+    over = scaled_overrides(proto.jobs[0], proto, scale=0.01, runs=3)
+    assert over["episodes"] == 800 and over["change_points"] == [400, 600]
+    assert over["eval_every"] == 5 and over["runs"] == 3
+    assert over["learning_starts"] == 1024  # never below one batch
+    full = scaled_overrides(proto.jobs[0], proto, scale=1.0, runs=5)
+    assert full["episodes"] == 80_000 and full["change_points"] == [40_000, 60_000] and "learning_starts" not in full
+
+
+def test_reproduce_tiny_then_second_call_skips(tmp_path):
+    args = ["reproduce", "table4", "--scale", "0.002", "--runs", "1", "--out", str(tmp_path), "--no-progress"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    report = tmp_path / "table4" / "report" / "report.md"
+    assert report.exists()
+    text = report.read_text()
+    for name in ("DDPG", "MADDPG", "MATD3", "MACPH"):
+        assert name in text
+    assert list((tmp_path / "table4" / "report").glob("*.png"))
+    proto = json.loads((tmp_path / "table4" / "protocol.json").read_text())
+    assert {j["status"] for j in proto["jobs"]} == {"done"}
+    mtimes = {p: p.stat().st_mtime_ns for p in (tmp_path / "table4").rglob("checkpoint.pt")}
+    second = runner.invoke(app, args)
+    assert second.exit_code == 0, second.output
+    proto = json.loads((tmp_path / "table4" / "protocol.json").read_text())
+    assert {j["status"] for j in proto["jobs"]} == {"skipped"}
+    assert mtimes == {p: p.stat().st_mtime_ns for p in (tmp_path / "table4").rglob("checkpoint.pt")}
+
+
+def test_reproduce_refuses_a_different_scale_in_the_same_folder(tmp_path):
+    args = ["reproduce", "table3", "--runs", "1", "--out", str(tmp_path), "--no-progress"]
+    assert runner.invoke(app, [*args, "--scale", "0.002"]).exit_code == 0
+    res = runner.invoke(app, [*args, "--scale", "0.003"])
+    assert res.exit_code == 2 and "different config" in res.output
