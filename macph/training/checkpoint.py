@@ -45,35 +45,101 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         pass
 
 
+class _HashingWriter:
+    """File wrapper that hashes what passes through (so a large payload is never held twice)."""
+
+    def __init__(self, fh) -> None:  # noqa: ANN001
+        self.fh, self.sha = fh, hashlib.sha256()
+
+    def write(self, data) -> int:  # noqa: ANN001
+        self.sha.update(data)
+        return self.fh.write(data)
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+
+class _OffsetReader(io.RawIOBase):
+    """Read-only view of a file from ``offset`` on, as if it started there (for torch.load)."""
+
+    def __init__(self, fh, offset: int) -> None:  # noqa: ANN001
+        self.fh, self.offset = fh, offset
+        self.fh.seek(offset)
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def readinto(self, b) -> int:  # noqa: ANN001
+        return self.fh.readinto(b)
+
+    def seek(self, pos: int, whence: int = io.SEEK_SET) -> int:
+        if whence == io.SEEK_SET:
+            pos += self.offset
+        return self.fh.seek(pos, whence) - self.offset
+
+    def tell(self) -> int:
+        return self.fh.tell() - self.offset
+
+
 def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
-    """Serialise ``state`` and write it atomically; the old file becomes ``<path>.prev``."""
+    """Serialise ``state`` and write it atomically; the old file becomes ``<path>.prev``.
+
+    The payload streams to the temporary file through a hash, so a checkpoint with gigabytes of
+    replay buffer never needs a second copy in memory.
+    """
     path = Path(path)
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    payload = buf.getvalue()
-    blob = MAGIC + struct.pack("<I", FORMAT_VERSION) + hashlib.sha256(payload).digest() + payload
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        fh.write(MAGIC + struct.pack("<I", FORMAT_VERSION) + bytes(32))
+        writer = _HashingWriter(fh)
+        torch.save(state, writer)
+        fh.seek(len(MAGIC) + 4)
+        fh.write(writer.sha.digest())
+        fh.flush()
+        os.fsync(fh.fileno())
     if path.exists():
         os.replace(path, path.with_name(path.name + ".prev"))
-    atomic_write_bytes(path, blob)
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:  # make the rename durable too
+        dir_fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError:
+        pass
 
 
 def _read(path: Path) -> dict[str, Any]:
     try:
-        blob = path.read_bytes()
+        fh = open(path, "rb")
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {path} does not exist") from None
-    if len(blob) < _HEADER or blob[: len(MAGIC)] != MAGIC:
-        raise CheckpointError(f"checkpoint {path} is not a macph checkpoint (or is truncated)")
-    (version,) = struct.unpack("<I", blob[len(MAGIC) : len(MAGIC) + 4])
-    if version != FORMAT_VERSION:
-        raise CheckpointError(f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION}")
-    digest, payload = blob[len(MAGIC) + 4 : _HEADER], blob[_HEADER:]
-    if hashlib.sha256(payload).digest() != digest:
-        raise CheckpointError(f"checkpoint {path} is corrupted (checksum mismatch; truncated or altered)")
-    try:
-        return torch.load(io.BytesIO(payload), map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise CheckpointError(f"checkpoint {path} could not be read: {exc}") from None
+    with fh:
+        head = fh.read(_HEADER)
+        if len(head) < _HEADER or head[: len(MAGIC)] != MAGIC:
+            raise CheckpointError(f"checkpoint {path} is not a macph checkpoint (or is truncated)")
+        (version,) = struct.unpack("<I", head[len(MAGIC) : len(MAGIC) + 4])
+        if version != FORMAT_VERSION:
+            raise CheckpointError(
+                f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION}"
+            )
+        sha = hashlib.sha256()
+        for chunk in iter(lambda: fh.read(1 << 22), b""):
+            sha.update(chunk)
+        if sha.digest() != head[len(MAGIC) + 4 :]:
+            raise CheckpointError(f"checkpoint {path} is corrupted (checksum mismatch; truncated or altered)")
+        try:
+            return torch.load(io.BufferedReader(_OffsetReader(fh, _HEADER)), map_location="cpu", weights_only=False)
+        except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
+            raise CheckpointError(f"checkpoint {path} could not be read: {exc}") from None
 
 
 def load_checkpoint(path: str | Path, fallback: bool = True) -> tuple[dict[str, Any], Path]:
