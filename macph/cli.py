@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
+from typer.core import TyperCommand
 
 app = typer.Typer(
     add_completion=False,
@@ -65,7 +66,14 @@ def _parse_sets(items: list[str]) -> dict[str, object]:
 TRAIN_HELP = "Train R runs of a preset in lockstep; writes a run directory (config, returns, evals, TensorBoard, checkpoints, plot)."
 
 
-@app.command(help=TRAIN_HELP, epilog="Run `macph fields` to list every config field with its default and meaning.")
+class _TrainCommand(TyperCommand):
+    """``macph train --help`` ends with every config field, its default and meaning (built on demand)."""
+
+    def format_epilog(self, ctx, formatter) -> None:  # noqa: ANN001
+        formatter.write("\n" + _config_help() + "\n")
+
+
+@app.command(help=TRAIN_HELP, cls=_TrainCommand)
 def train(
     preset: Optional[str] = typer.Option(None, help="ddpg | maddpg | matd3 | mac | map | mah | macph | macph-td3 [default: macph]"),
     scenario: Optional[str] = typer.Option(None, help="navigation | communication | navigation-ns | communication-ns [default: navigation]"),

@@ -24,14 +24,17 @@ __all__ = ["GumbelExploration", "ParamNoiseExploration", "make_exploration"]
 class GumbelExploration:
     """Act with a soft Gumbel-softmax sample (temperature 1) of the online actor, per action head."""
 
-    def __init__(self, heads: Sequence[int], num_runs: int, n_agents: int, generator: torch.Generator) -> None:
+    def __init__(
+        self, heads: Sequence[int], num_runs: int, n_agents: int, generator: torch.Generator, activation: str = "relu"
+    ) -> None:
         self.heads = tuple(heads)
+        self.activation = activation
         self.R, self.N = num_runs, n_agents
         self.gen = generator
 
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
         """``obs [R·N, rows, obs_dim] -> soft actions [R·N, rows, act_dim]`` (fresh noise every call)."""
-        logits = mlp_forward(params, obs)
+        logits = mlp_forward(params, obs, self.activation)
         u = torch.rand(logits.shape, generator=self.gen)
         return gumbel_softmax(logits, self.heads, u)
 
@@ -71,8 +74,10 @@ class ParamNoiseExploration:
         generator: torch.Generator,
         cfg: ApsnConfig,
         actor_params: Sequence[Tensor],
+        activation: str = "relu",
     ) -> None:
         self.heads = tuple(heads)
+        self.activation = activation
         self.R, self.N = num_runs, n_agents
         self.gen = generator
         self.cfg = cfg
@@ -96,7 +101,7 @@ class ParamNoiseExploration:
     @torch.no_grad()
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
         """``obs [R·N, rows, obs_dim] -> softmax of the perturbed actor [R·N, rows, act_dim]`` (deterministic)."""
-        return head_softmax(mlp_forward(self.perturbed, obs), self.heads)
+        return head_softmax(mlp_forward(self.perturbed, obs, self.activation), self.heads)
 
     @torch.no_grad()
     def distance(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> Tensor:
@@ -108,8 +113,8 @@ class ParamNoiseExploration:
         fresh = [torch.empty_like(p) for p in params]
         self._perturb_into(params, fresh)
         if clean_logits is None:
-            clean_logits = mlp_forward([p.detach() for p in params], obs)
-        diff = head_softmax(clean_logits.detach(), self.heads) - head_softmax(mlp_forward(fresh, obs), self.heads)
+            clean_logits = mlp_forward([p.detach() for p in params], obs, self.activation)
+        diff = head_softmax(clean_logits.detach(), self.heads) - head_softmax(mlp_forward(fresh, obs, self.activation), self.heads)
         return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
 
     @torch.no_grad()
@@ -148,7 +153,7 @@ def make_exploration(
 ) -> GumbelExploration | ParamNoiseExploration:
     """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch)."""
     if cfg.exploration == "gumbel":
-        return GumbelExploration(heads, num_runs, n_agents, generator)
+        return GumbelExploration(heads, num_runs, n_agents, generator, cfg.activation)
     if cfg.exploration == "param_noise":
-        return ParamNoiseExploration(heads, num_runs, n_agents, generator, cfg.apsn, actor_params)
+        return ParamNoiseExploration(heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation)
     raise ValueError(f"LearnerConfig.exploration must be 'gumbel' or 'param_noise', got {cfg.exploration!r}")

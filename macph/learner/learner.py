@@ -250,7 +250,7 @@ class Learner:
         if explore:
             a = self.exploration.act(self._actor_view, x)
         else:
-            a = head_softmax(mlp_forward(self._actor_view, x), self.heads)
+            a = head_softmax(mlp_forward(self._actor_view, x, self.cfg.activation), self.heads)
         if E == 1:
             return a.reshape(R, *lead, N, self.ad).numpy()
         return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().numpy()
@@ -266,7 +266,7 @@ class Learner:
         B = x[0].shape[1]
         if self.C > 1:  # twin critics read the same input: repeat it along the group axis
             x = [p.unsqueeze(0).expand(self.C, *p.shape).reshape(self.C * p.shape[0], *p.shape[1:]) for p in x]
-        return mlp_forward(params, x).reshape(self.C, self.R, self.N, B)
+        return mlp_forward(params, x, self.cfg.activation).reshape(self.C, self.R, self.N, B)
 
     def critic_values(self, obs: Tensor, act: Tensor, target: bool = False) -> Tensor:
         """``Q_c(o, a) [C, R, N, B]`` for batch-layout ``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad]``."""
@@ -283,7 +283,7 @@ class Learner:
         cfg = self.cfg
 
         def target_policy(x: Tensor) -> Tensor:
-            logits = mlp_forward(self.actor_target, x)
+            logits = mlp_forward(self.actor_target, x, cfg.activation)
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
 
@@ -322,6 +322,17 @@ class Learner:
         adaptation) and ``apsn_distance``, and ``finite`` ``[R]`` (False once any loss or parameter of the
         run is non-finite).
         """
+        threads = self.cfg.update_threads
+        before = torch.get_num_threads()
+        if not threads or threads == before:
+            return self._update(buffer, beta)
+        torch.set_num_threads(threads)
+        try:
+            return self._update(buffer, beta)
+        finally:
+            torch.set_num_threads(before)
+
+    def _update(self, buffer: SamplingBuffer, beta: float) -> dict[str, Tensor]:
         cfg, R, N = self.cfg, self.R, self.N
         b = buffer.sample(cfg.batch_size, beta)
         B = b.rew.shape[-1]
@@ -342,11 +353,11 @@ class Learner:
         own_obs = _own(b.obs)  # [R·N, B, od]: each learning agent's own observations
         do_actor = self.n_updates % cfg.policy_delay == 0
         if do_actor:
-            logits = mlp_forward(self.actor, own_obs)
+            logits = mlp_forward(self.actor, own_obs, cfg.activation)
             stats.update(self.exploration.adapt(self.actor, own_obs, logits))
             a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             critic1 = [p.detach()[: R * N] for p in self.critic]  # Q_1 only, updated critic, no critic grads
-            q_pi = mlp_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new)).reshape(R, N, B)
+            q_pi = mlp_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), cfg.activation).reshape(R, N, B)
             la = -q_pi.mean(dim=-1) + cfg.actor_reg * logits.square().mean(dim=(1, 2)).reshape(R, N)
             for p in self.actor:
                 p.grad = None

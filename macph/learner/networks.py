@@ -66,7 +66,11 @@ def init_mlp(sizes: Sequence[int], lead: tuple[int, int, int], generators: Seque
     return params
 
 
-def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor]) -> Tensor:
+_ACTIVATIONS = {"relu": torch.relu_, "tanh": torch.tanh_}
+"""In-place hidden nonlinearities (autograd-safe: ReLU's and tanh's backward need only their result)."""
+
+
+def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activation: str = "relu") -> Tensor:
     """Forward pass of G stacked MLPs: ``x [G, rows, fan_in] -> [G, rows, out]``.
 
     ``x`` may also be a sequence of parts ``[G, rows, d_k]`` with ``Σ d_k = fan_in`` (e.g. a critic's
@@ -74,12 +78,14 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor]) -> Tenso
     ``W_0`` and accumulates, which equals the product with the concatenated input but never builds
     it (no copy of the inputs, and autograd computes input gradients only for parts that need them).
 
-    ReLU after every layer but the last (linear output: logits for actors, Q for critics). Each layer
+    ``activation`` (``relu``, the default, or ``tanh``) after every layer but the last (linear output:
+    logits for actors, Q for critics). Each layer
     is ``bmm`` then an in-place broadcast bias add and ReLU: on CPU this is faster than ``baddbmm``
     (which first copies the broadcast bias into the output), except for a few rows (acting), where
     one fused call is cheaper. In place is autograd-safe: ``bmm``'s backward needs its inputs, not
     its output, and ReLU's backward needs only its result.
     """
+    act = _ACTIVATIONS[activation]
     n = len(params) // 2
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
     W0, b0 = params[0], params[1]
@@ -96,7 +102,7 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor]) -> Tenso
         h = h.add_(b0)
     small = h.shape[1] <= 64
     for l in range(1, n):  # a loop over layers, not over groups
-        h = torch.relu_(h)
+        h = act(h)
         if small:
             h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
         else:
