@@ -126,3 +126,16 @@ def test_non_finite_actions_stop_the_run(tmp_path, tiny):
     trainer.train()
     assert set(trainer.failed) == {0} and "actions" in trainer.failed[0]
     assert np.isnan(load_record(tmp_path / "r").returns[0]).all()
+
+
+def test_tensorboard_logs_losses_sigma_priorities_returns(tmp_path, tiny):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    _, out = _train(tmp_path, "r", {**tiny, "tensorboard": True}, preset="macph", scenario="navigation")
+    ea = EventAccumulator(str(out / "tb"))
+    ea.Reload()
+    tags = set(ea.Tags()["scalars"])
+    assert {"train/return", "train/critic_loss", "train/actor_loss", "train/sigma",
+            "replay/max_priority", "replay/mean_leaf_priority", "apsn/sigma_run1_agent2"} <= tags
+    returns = [e.value for e in ea.Scalars("train/return")]
+    assert len(returns) == 6 and np.allclose(returns[-1], load_record(out).returns[:, -5:].mean(), rtol=1e-5)
