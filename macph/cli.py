@@ -198,12 +198,14 @@ def reproduce(
 @app.command(help="The small default job: MACPH on non-stationary navigation, 2 runs, change points scaled down; then a plot, a summary and GIFs.")
 def demo(
     out: Path = typer.Option(Path("runs/demo"), help="Run directory."),
-    episodes: int = typer.Option(4000, help="Episodes per run."),
+    episodes: int = typer.Option(6000, help="Episodes per run (change points at 1/2 and 3/4 of them)."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
     try:
         from macph.training import run_training, render_run
 
+        if episodes < 4:
+            raise ValueError(f"--episodes must be >= 4, got {episodes}")
         cps = [episodes // 2, (3 * episodes) // 4]
         status, out_dir = run_training(
             preset="macph", scenario="navigation-ns", runs=2, episodes=episodes, seed=0, config_file=None,

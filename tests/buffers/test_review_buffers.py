@@ -44,7 +44,8 @@ def test_new_entries_get_running_max_priority_not_current_max_leaf():
     """baselines: ``_max_priority`` is the largest p ever set (before α), starting at 1.0."""
     buf = _per()
     fill(buf, 4)
-    np.testing.assert_allclose(buf.tree.leaves(4) if buf.flush() is None else None, np.ones((1, 4)))
+    buf.flush()
+    np.testing.assert_allclose(buf.tree.leaves(4), np.ones((1, 4)))  # max priority starts at 1.0
     buf.update_priorities(np.array([[[2]]]), np.array([[[8.0]]]))
     buf.update_priorities(np.array([[[2]]]), np.array([[[0.5]]]))  # the max leaf goes away again
     fill(buf, 1, start=4)  # overwrites slot 0
