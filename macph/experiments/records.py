@@ -140,7 +140,8 @@ class RunRecord:
 
     @property
     def seeds(self) -> tuple[int, ...]:
-        """Per-run seeds from the config, else from ``meta.json`` (the training loop records them there)."""
+        """Per-run seeds from the config or ``meta.json`` if given there (the training loop records
+        ``base_seed`` and ``seed_derivation`` instead: every run's streams derive from the one seed)."""
         seeds = self.config.get("seeds") or self.meta.get("seeds") or ()
         return tuple(int(s) for s in seeds)
 

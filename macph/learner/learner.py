@@ -372,7 +372,9 @@ class Learner:
 
         # --- priorities (Eq. 6): |δ|, the max over twin critics
         td_abs = td.detach().abs().amax(dim=0)  # [R, N, B]
-        buffer.update_priorities(b.indices, td_abs)
+        # A diverged run must not stop the others: its non-finite |δ| become priority 0 (+ε in
+        # the buffer); the run is reported through ``finite`` and stopped by the training loop.
+        buffer.update_priorities(b.indices, torch.where(torch.isfinite(td_abs), td_abs, torch.zeros(())))
         self.n_updates += 1
 
         lcd = lc.detach()

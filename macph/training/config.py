@@ -36,7 +36,7 @@ class TrainConfig:
     episodes: int = 60_000
     """Training episodes per run."""
     seed: int = 0
-    """Base seed; run r uses the seeds derived from (seed, r), recorded in meta.json."""
+    """Base seed; every run's streams derive from it and the run index (meta.json says how)."""
     convention: Literal["mpe", "pettingzoo"] = "mpe"
     """Physics/reward convention: mpe = the original MPE (the paper's), pettingzoo = Farama mpe2 v3."""
     envs_per_run: int = 1
@@ -101,6 +101,12 @@ class TrainConfig:
             raise ConfigError(
                 f"learner.batch_size ({self.learner.batch_size}) must not exceed the replay capacity "
                 f"learner.replay.capacity ({self.learner.replay.capacity})"
+            )
+        if self.learner.replay.capacity < self.learning_start_transitions:
+            raise ConfigError(
+                f"learning_starts ({self.learning_start_transitions}) exceeds learner.replay.capacity "
+                f"({self.learner.replay.capacity}): the buffer never holds that many transitions, so "
+                f"training would never update"
             )
         if self.learning_start_transitions < self.learner.batch_size:
             raise ConfigError(

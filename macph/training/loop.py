@@ -62,9 +62,13 @@ class LoopState:
     """Updates done (each trains every agent of every run once)."""
 
 
-def run_seeds(cfg: TrainConfig) -> list[int]:
-    """Per-run seeds derived from the base seed (recorded in meta.json)."""
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(cfg.seed).spawn(cfg.runs)]
+SEED_DERIVATION = (
+    "all randomness derives from base_seed: world w (= run r, or r*E+e with E worlds per run) draws from a "
+    "counter-based stream keyed on (base_seed, w); run r's initial networks from a generator keyed on "
+    "(base_seed, r); exploration, target-smoothing and replay-sampling noise from generators seeded by "
+    "base_seed and drawn with the run axis, so a run's stream also depends on the number of runs"
+)
+"""How each run's random streams follow from the base seed (recorded in meta.json)."""
 
 
 def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None):
@@ -154,8 +158,8 @@ class Trainer:
             "episode": self.state.episode,
             "steps": self.state.steps,
             "updates": self.state.updates,
-            "seeds": run_seeds(self.cfg),
             "base_seed": self.cfg.seed,
+            "seed_derivation": SEED_DERIVATION,
             "failed_runs": {str(k): v for k, v in self.failed.items()},
             "spec": {
                 "n_agents": self.spec.n_agents,

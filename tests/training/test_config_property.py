@@ -39,16 +39,17 @@ FIELDS = {
 
 @st.composite
 def configs(draw):
-    keys = draw(st.lists(st.sampled_from(sorted(FIELDS)), unique=True, max_size=6))
+    keys = draw(st.lists(st.sampled_from(sorted(FIELDS)), unique=True, max_size=4))
     over = {k: draw(st.one_of(FIELDS[k], junk) if draw(st.booleans()) and k != "change_points" else FIELDS[k]) for k in keys}
     over.setdefault("learner.hidden", 8)
     over.setdefault("learner.batch_size", 16)
     over.setdefault("learner.replay.capacity", 100)
     over.setdefault("learner.replay.recent", 4)
     over.setdefault("episodes", 2)
+    over.setdefault("learning_starts", 32)
     over["tensorboard"] = False
-    preset = draw(st.sampled_from(["maddpg", "macph", "matd3", "ddpg", "nope"]))
-    scenario = draw(st.sampled_from(["navigation", "communication-ns", "maze"]))
+    preset = draw(st.sampled_from(["maddpg", "macph", "matd3", "ddpg", "mac", "map", "mah", "macph-td3", "nope"]))
+    scenario = draw(st.sampled_from(["navigation", "communication", "navigation-ns", "communication-ns", "maze"]))
     return preset, scenario, over
 
 

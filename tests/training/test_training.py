@@ -31,7 +31,7 @@ def test_train_writes_a_complete_run_record(tmp_path, tiny):
     assert rec.returns.shape == (2, 30) and np.isfinite(rec.returns).all()
     assert rec.change_points == (10, 20)
     meta = json.loads((out / "meta.json").read_text())
-    assert meta["status"] == "done" and len(meta["seeds"]) == 2
+    assert meta["status"] == "done" and meta["base_seed"] == 0 and "base_seed" in meta["seed_derivation"]
     assert set(meta["versions"]) >= {"macph", "torch", "numpy"}
     rows = list(csv.DictReader(open(out / "evals.csv")))
     assert [int(r["episode"]) for r in rows] == [5, 10, 15, 20, 25, 30]
