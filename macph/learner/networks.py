@@ -70,6 +70,38 @@ _ACTIVATIONS = {"relu": torch.relu_, "tanh": torch.tanh_}
 """In-place hidden nonlinearities (autograd-safe: ReLU's and tanh's backward need only their result)."""
 
 
+class _AddReLU(torch.autograd.Function):
+    """``relu(z + b)`` in one pass over ``z``, in place (torch's fused CPU kernel ``_add_relu_``).
+
+    The same arithmetic as ``z.add_(b).relu_()`` (bit for bit) at half the memory traffic; the backward is
+    autograd's own for those two ops: ``threshold_backward`` on the result, and its sum to ``b``'s shape.
+    """
+
+    @staticmethod
+    def forward(ctx, z: Tensor, b: Tensor) -> Tensor:  # noqa: ANN001 - autograd signature
+        out = torch.ops.aten._add_relu_(z, b)
+        ctx.mark_dirty(z)
+        ctx.save_for_backward(out)
+        ctx.b_shape = b.shape
+        return out
+
+    @staticmethod
+    def backward(ctx, g: Tensor) -> tuple[Tensor | None, Tensor | None]:  # noqa: ANN001
+        (out,) = ctx.saved_tensors
+        gz = torch.ops.aten.threshold_backward(g, out, 0)
+        gb = gz.sum_to_size(ctx.b_shape) if ctx.needs_input_grad[1] else None
+        return gz, gb
+
+
+def _bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
+    """``act(z + b)``, in place on ``z`` (the product of a layer), fused for ReLU."""
+    if activation == "relu":
+        if torch.is_grad_enabled() and (z.requires_grad or b.requires_grad):
+            return _AddReLU.apply(z, b)
+        return torch.ops.aten._add_relu_(z, b)
+    return _ACTIVATIONS[activation](z.add_(b))
+
+
 def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activation: str = "relu") -> Tensor:
     """Forward pass of G stacked MLPs: ``x [G, rows, fan_in] -> [G, rows, out]``.
 
@@ -79,18 +111,23 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activati
     it (no copy of the inputs, and autograd computes input gradients only for parts that need them).
 
     ``activation`` (``relu``, the default, or ``tanh``) after every layer but the last (linear output:
-    logits for actors, Q for critics). Each layer
-    is ``bmm`` then an in-place broadcast bias add and ReLU: on CPU this is faster than ``baddbmm``
-    (which first copies the broadcast bias into the output), except for a few rows (acting), where
-    one fused call is cheaper. In place is autograd-safe: ``bmm``'s backward needs its inputs, not
-    its output, and ReLU's backward needs only its result.
+    logits for actors, Q for critics). Each hidden layer is ``bmm`` then the broadcast bias add and
+    the activation in one in-place pass (torch's fused ``_add_relu_`` kernel for ReLU): on CPU this is
+    faster than ``baddbmm`` (which first copies the broadcast bias into the output), except for a few
+    rows (acting), where one fused ``baddbmm`` call is cheaper. In place is autograd-safe: ``bmm``'s
+    backward needs its inputs, not its output, and ReLU's (tanh's) backward needs only its result.
     """
+    if activation not in _ACTIVATIONS:
+        raise ValueError(f"mlp_forward: activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
     act = _ACTIVATIONS[activation]
     n = len(params) // 2
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
     W0, b0 = params[0], params[1]
-    if len(parts) == 1 and parts[0].shape[1] <= 64:
+    small = parts[0].shape[1] <= 64
+    if len(parts) == 1 and small:
         h = torch.baddbmm(b0, parts[0], W0)
+        if n > 1:
+            h = act(h)
     else:
         h, off = None, 0
         for part in parts:  # at most two parts (observations, actions)
@@ -99,14 +136,18 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activati
             off += part.shape[-1]
         if off != W0.shape[1]:
             raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
-        h = h.add_(b0)
-    small = h.shape[1] <= 64
+        h = _bias_act(h, b0, activation) if n > 1 else h.add_(b0)
     for l in range(1, n):  # a loop over layers, not over groups
-        h = act(h)
+        W, b = params[2 * l], params[2 * l + 1]
+        last = l == n - 1
         if small:
-            h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
+            h = torch.baddbmm(b, h, W)
+            if not last:
+                h = act(h)
+        elif last:
+            h = torch.bmm(h, W).add_(b)
         else:
-            h = torch.bmm(h, params[2 * l]).add_(params[2 * l + 1])
+            h = _bias_act(torch.bmm(h, W), b, activation)
     return h
 
 

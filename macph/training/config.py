@@ -46,7 +46,7 @@ class TrainConfig:
     episode_length: int = 25
     """Steps per episode (time limit; MPE has no terminal states)."""
     change_points: tuple[int, ...] | None = None
-    """Episodes at which the world changes (-ns scenarios only); None = the paper's (scaled by change_scale)."""
+    """Episodes at which the world changes (-ns only; obstacles appear at the 1st, 3rd, ... and vanish at the 2nd, 4th, ...); None = the paper's two (times change_scale)."""
     change_scale: float = 1.0
     """Factor applied to the paper's change points when change_points is None (quick looks)."""
     learning_starts: int | None = None

@@ -77,8 +77,11 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     if cfg.base_scenario == "navigation":
         kwargs["n_agents"] = cfg.n_agents
     if cfg.non_stationary:
+        # the paper's phases (none, two obstacles, none); more change points keep alternating
         paper = paper_schedule(cfg.scenario, seed=0)
-        kwargs["schedule"] = Schedule(cfg.resolved_change_points, paper.phases, paper.seed)
+        cps = cfg.resolved_change_points
+        phases = tuple(paper.phases[0] if k % 2 == 0 else paper.phases[1] for k in range(len(cps) + 1))
+        kwargs["schedule"] = Schedule(cps, phases, paper.seed)
     return make_vec_env(
         cfg.scenario,
         num_worlds=cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds,

@@ -39,21 +39,23 @@ FIELDS = {
 
 @st.composite
 def configs(draw):
+    scenario = draw(st.sampled_from(["navigation", "communication", "navigation-ns", "communication-ns", "maze"]))
     keys = draw(st.lists(st.sampled_from(sorted(FIELDS)), unique=True, max_size=4))
     over = {k: draw(st.one_of(FIELDS[k], junk) if draw(st.booleans()) and k != "change_points" else FIELDS[k]) for k in keys}
     over.setdefault("learner.hidden", 8)
     over.setdefault("learner.batch_size", 16)
     over.setdefault("learner.replay.capacity", 100)
     over.setdefault("learner.replay.recent", 4)
-    over.setdefault("episodes", 2)
+    over.setdefault("episodes", 4)
     over.setdefault("learning_starts", 32)
     over["tensorboard"] = False
+    if scenario.endswith("-ns"):
+        over.setdefault("change_points", [1, 2])
     preset = draw(st.sampled_from(["maddpg", "macph", "matd3", "ddpg", "mac", "map", "mah", "macph-td3", "nope"]))
-    scenario = draw(st.sampled_from(["navigation", "communication", "navigation-ns", "communication-ns", "maze"]))
     return preset, scenario, over
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(configs())
 def test_config_is_accepted_and_trains_or_rejected_clearly(case):
     preset, scenario, over = case
