@@ -1,6 +1,6 @@
 """Review tests of PER / CERB against hand-computed values (baselines' PER, the paper's Eqs. 6-8).
 
-Tests whose name starts with ``test_BUG_`` demonstrate a defect.
+Two of these began as demonstrations of defects, since fixed; they now guard against their return.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def test_beta_schedule_hand_values():
     assert cfg.beta_at(1.0) == pytest.approx(1.0) and cfg.beta_at(3.0) == pytest.approx(1.0)
 
 
-def test_BUG_trainconfig_accepts_capacity_below_learning_start_so_training_never_updates():
+def test_trainconfig_refuses_capacity_below_learning_start():
     """The loop updates only when ``len(buffer) >= learning_start_transitions``; ``len`` saturates at
     ``replay.capacity``. A capacity below the start (default 1024·25 = 25,600) is accepted today and
     the training then silently never learns (``len(buffer)`` ≤ 10,000 < 25,600 forever)."""

@@ -5,7 +5,7 @@ TF1 code reads, one (critic, run, agent) network at a time, with explicit concat
 ``[o_0..o_{N-1}, a_0..a_{N-1}]``, ``softmax(logits − log(−log u))`` Gumbel samples of the *target*
 actors at the next observations, TF's per-variable ``clip_by_norm(0.5)``, a separate Adam per
 tensor, τ = 0.01 soft updates. It replays the learner's random draws by restoring its generator, so
-the two must agree to float rounding. Tests whose name starts with ``test_BUG_`` demonstrate a defect.
+the two must agree to float rounding. Two of these began as demonstrations of defects, since fixed; they now guard against their return.
 """
 
 from __future__ import annotations
@@ -312,7 +312,7 @@ def test_run_init_does_not_depend_on_number_of_runs():
 
 
 @pytest.mark.parametrize("name", ["mac", "macph", "macph-td3"])
-def test_BUG_one_diverged_run_crashes_all_runs_with_prioritised_buffers(name):
+def test_one_diverged_run_does_not_stop_the_others_with_prioritised_buffers(name):
     """A run whose parameters went non-finite must be flagged (``finite`` False) while the other runs
     go on (the loop's failed-run design, and ``test_non_finite_run_is_flagged_and_does_not_spread``
     with a FakeBuffer). With the real composite buffer its NaN |δ| reaches ``update_priorities``,
