@@ -98,8 +98,8 @@ def test_beta_schedule_hand_values():
 
 def test_trainconfig_refuses_capacity_below_learning_start():
     """The loop updates only when ``len(buffer) >= learning_start_transitions``; ``len`` saturates at
-    ``replay.capacity``. A capacity below the start (default 1024·25 = 25,600) is accepted today and
-    the training then silently never learns (``len(buffer)`` ≤ 10,000 < 25,600 forever)."""
+    ``replay.capacity``. A capacity below the start (default 1024·25 = 25,600) would silently never
+    learn (``len(buffer)`` ≤ 10,000 < 25,600 forever), so the config refuses it."""
     from macph.configs import ConfigError
     from macph.training.config import build_config
 
