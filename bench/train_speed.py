@@ -32,7 +32,10 @@ Usage::
     python bench/train_speed.py --quick               # shorter fill and stretch, MACPH only
     python bench/train_speed.py --presets macph --scenarios navigation --runs 5 --repeat 3
     python bench/train_speed.py --only-benchmarl      # just the BenchMARL-shaped config
-    python bench/train_speed.py --threads 2 --update-threads 2   # thread settings (see docs/speed.md)
+    python bench/train_speed.py --prefill 1000000     # also MACPH nav R=5 with full |D| = 1e6 buffers
+    python bench/train_speed.py --threads 1 --update-threads 2   # thread settings (see docs/speed.md)
+
+Results and their discussion: docs/speed.md.
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ def _overrides(args: dict) -> dict:
         "episodes": args["fill"] + args["timed"],
         "tensorboard": False,
         "threads": args["threads"],
-        "learning_starts": args["fill"] * args.get("episode_length", 25),
+        "learning_starts": max(1024, args["fill"] * args.get("episode_length", 25)),
     }
     if args.get("update_threads"):
         ov["learner.update_threads"] = args["update_threads"]
@@ -86,6 +89,8 @@ def measure_one(args: dict) -> dict:
         tr = Trainer(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
         torch.set_num_threads(args["threads"])  # the Trainer sets cfg.threads; keep it explicit
         learner, buffer = tr.learner, tr.buffer
+        if args.get("prefill"):
+            prefill_buffer(buffer, args["prefill"])
         sub = {"sample": 0.0, "priorities": 0.0, "ckpt": 0.0}
         marks: dict = {}
         n_upd = [0]
@@ -171,6 +176,23 @@ def measure_one(args: dict) -> dict:
     return out
 
 
+def prefill_buffer(buffer, n: int, chunk: int = 50_000) -> None:
+    """Write ``n`` synthetic transitions straight into the ring (timing only: realistic fill levels
+    for the gathers and sum-trees without simulating 1e6 steps). Prioritised buffers give them the
+    max priority, as ``add`` would."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    n = min(n, buffer.capacity)
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        buffer._np[a:b] = rng.random((b - a, buffer.num_runs, buffer.row_width), dtype=np.float32)
+    buffer._size, buffer._ptr = n, n % buffer.capacity
+    if hasattr(buffer, "_pending"):
+        buffer._pending = n
+        buffer.flush()
+
+
 def run_sub(args: dict) -> dict:
     """Run :func:`measure_one` in a fresh interpreter (own peak memory, own thread pool)."""
     env = dict(os.environ)
@@ -222,6 +244,9 @@ def main() -> None:
     ap.add_argument("--only-benchmarl", action="store_true")
     ap.add_argument("--benchmarl-iterations", type=int, default=2, help="timed BenchMARL iterations (6000 frames each)")
     ap.add_argument("--quick", action="store_true", help="fill 200, timed 200, MACPH only")
+    ap.add_argument("--prefill", type=int, default=0,
+                    help="also time MACPH navigation R=5 with the buffer prefilled to this many transitions "
+                         "(e.g. 1000000: a full |D|; measures sampling at a realistic fill and the peak memory)")
     ap.add_argument("--json", help="also write all measurements to this file")
     args = ap.parse_args()
     if args.one:
@@ -235,7 +260,7 @@ def main() -> None:
     print(f"# train_speed: torch {torch.__version__}, {os.cpu_count()} CPUs, threads {args.threads}"
           f"{f' (update {args.update_threads})' if args.update_threads else ''}, fill {args.fill} ep, "
           f"timed {args.timed} ep, repeat {args.repeat}; {time.strftime('%Y-%m-%d %H:%M')}")
-    results: dict = {"args": vars(args), "table": [], "compare": None, "benchmarl": None}
+    results: dict = {"args": vars(args), "table": [], "compare": None, "benchmarl": None, "prefill": None}
 
     if not args.only_benchmarl:
         rows = []
@@ -269,6 +294,28 @@ def main() -> None:
                   f"({'meets' if pm <= 1200 else 'misses'}); full buffers {tgt[0][0]['buffer_full_gb']:.2f} GB "
                   f"+ the process (peak RSS here {tgt[0][0]['maxrss_mb']:.0f} MB with "
                   f"{args.fill + args.timed} episodes stored)")
+
+    if args.prefill and not args.only_benchmarl:
+        reps = [run_sub({**base, "preset": "macph", "scenario": "navigation", "runs": 5, "fill": 0,
+                         "prefill": args.prefill}) for _ in range(args.repeat)]
+        ref = [reps_ for reps_ in results["table"] if reps_[0]["preset"] == "macph"
+               and reps_[0]["scenario"] == "navigation" and reps_[0]["runs"] == 5]
+        results["prefill"] = reps
+        med, mn = median_min([r["learn_s_per_step"] for r in reps])
+        print(f"\n## MACPH navigation R=5 with the buffer prefilled to {args.prefill:,} transitions per run\n")
+        print("| us/step learn (med, min) | update ms (incl. sample+prio) | split % world acting add sample update prio log "
+              "| peak RSS MB | projected min, 60k episodes |")
+        print("|---|---|---|---|---|")
+        if ref:  # the fill phase rate comes from the ordinary run (prefilled runs skip it)
+            fill_rate = statistics.median(r["fill_s_per_step"] for r in ref[0])
+        else:
+            fill_rate = statistics.median(r["learn_s_per_step"] - r["update_ms"] / 1e3 / r["update_every"] for r in reps)
+        proj = [project({**r, "fill_s_per_step": fill_rate}, 60_000) for r in reps]
+        best = min(reps, key=lambda r: r["learn_s_per_step"])
+        print(f"| {1e6 * med:.0f}, {1e6 * mn:.0f} | {statistics.median(r['update_ms'] for r in reps):.1f} "
+              f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {statistics.median(proj) / 60:.1f} |")
+        print("(a paper-length navigation run holds min(steps, 1e6) transitions: 0.67e6 on average over its "
+              "1.5M steps, full from episode 40,000 on; peak RSS here includes the full 1e6 ring and trees)")
 
     if not args.no_compare and not args.only_benchmarl:
         preset = "macph" if "macph" in args.presets else args.presets.split(",")[0]

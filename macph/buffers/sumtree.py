@@ -253,17 +253,38 @@ class SumTree:
             t[:, a : b + 1] = t[:, 2 * a : 2 * b + 2 : 2] + t[:, 2 * a + 1 : 2 * b + 2 : 2]
 
     def _repair_paths(self, flat_leaves: np.ndarray) -> None:
-        """Recompute the ancestors of the given sorted, unique flat leaf indices, level by level."""
-        f = flat_leaves
-        base = f - f % self._width  # flat index of each entry's row start (even)
+        """Recompute the ancestors of the given sorted, unique flat leaf indices, level by level.
+
+        Deep levels, where the paths are (nearly) disjoint, are repaired by gathers along the paths,
+        without removing duplicates: two paths that merge compute the same parent from the same
+        children, so writing it twice is harmless and cheaper than compressing the index arrays.
+        Once a level has no more nodes than there are paths, the rest is rebuilt with whole-level
+        slices (cheaper than gathers). Every node still ends up ``fl(left + right)`` of its current
+        children, level by level, so the tree is bit for bit what any other order of repair gives.
+        """
+        T, K = self.num_trees, flat_leaves.size
+        row = flat_leaves // self._width
+        base = row * self._width  # flat index of each entry's row start
+        node = flat_leaves - base  # node index within the row (leaf level: n_leaves + slot)
         flat = self._flat
-        for _ in range(self.depth):
-            f = (f + base) >> 1  # flat parent: base + (f - base) // 2, as base is even
-            # Ancestors of sorted leaves stay sorted (within a row and across rows): neighbours
-            # compare equal exactly when two paths merge, so drop those before writing.
-            keep = np.empty(f.shape, dtype=bool)
-            keep[0] = True
-            np.not_equal(f[1:], f[:-1], out=keep[1:])
-            f, base = f[keep], base[keep]
-            left = 2 * f - base
-            flat[f] = flat[left] + flat[left + 1]
+        width = self.n_leaves  # nodes per tree on the current level
+        lo = int(node.min()) - self.n_leaves
+        hi = int(node.max()) - self.n_leaves
+        tmp = np.empty_like(node)
+        while width > 1 and T * width > 2 * K:
+            node >>= 1
+            width >>= 1
+            np.left_shift(node, 1, out=tmp)
+            tmp += base  # flat index of the left child
+            vals = flat[tmp]
+            tmp += 1
+            vals += flat[tmp]
+            np.add(node, base, out=tmp)
+            flat[tmp] = vals
+            lo, hi = lo >> 1, hi >> 1
+        # the remaining levels: every node of the band [lo, hi] of the level, in every tree
+        t = self._tree
+        a, b = width + lo, width + hi
+        while a > 1:
+            a, b = a >> 1, b >> 1
+            t[:, a : b + 1] = t[:, 2 * a : 2 * b + 2 : 2] + t[:, 2 * a + 1 : 2 * b + 2 : 2]

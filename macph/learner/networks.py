@@ -119,9 +119,31 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activati
     """
     if activation not in _ACTIVATIONS:
         raise ValueError(f"mlp_forward: activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
+    parts = (x,) if isinstance(x, Tensor) else tuple(x)
+    rows = parts[0].shape[1]
+    if rows >= 2 * _CHUNK_ROWS and not (
+        torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))
+    ):
+        # No autograd (targets, APSN's distance): run the layers chunk by chunk of rows, so each
+        # chunk's hidden activations stay in the core's cache between layers instead of making
+        # full passes over [G, rows, hidden] tensors in memory. Rows are independent in every
+        # layer, so the result is the same, bit for bit; with autograd it is no faster (the
+        # backward then dominates), so gradients keep the whole-batch path.
+        chunks = [
+            _mlp_forward([p[:, i : i + _CHUNK_ROWS] for p in parts], params, activation)
+            for i in range(0, rows, _CHUNK_ROWS)
+        ]
+        return torch.cat(chunks, dim=1)
+    return _mlp_forward(parts, params, activation)
+
+
+_CHUNK_ROWS = 256
+"""Rows per chunk of a gradient-free forward pass: [G, 256, 64] float32 activations are 64 KiB per group."""
+
+
+def _mlp_forward(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str) -> Tensor:
     act = _ACTIVATIONS[activation]
     n = len(params) // 2
-    parts = (x,) if isinstance(x, Tensor) else tuple(x)
     W0, b0 = params[0], params[1]
     small = parts[0].shape[1] <= 64
     if len(parts) == 1 and small:
