@@ -82,7 +82,7 @@ def load_trainer(run_dir: str | Path) -> Trainer:
     if not (run_dir / CHECKPOINT).exists():
         raise RunDirError(f"{run_dir} holds no checkpoint yet")
     cfg = load_config(run_dir / "config.yaml")
-    return Trainer(cfg, run_dir, resume=True, progress=False, log=lambda msg: None)
+    return Trainer(cfg, run_dir, resume=True, progress=False, log=lambda msg: None, lock=False)
 
 
 def _phase_episode(cfg: TrainConfig, phase: int | None, default: int) -> tuple[int, int]:

@@ -104,8 +104,11 @@ class Trainer:
         overwrite: bool = False,
         progress: bool = True,
         log: Callable[[str], None] | None = None,
+        lock: bool = True,
     ) -> None:
         self.out = Path(out_dir)
+        self._lock = None
+        self._want_lock = lock
         self.progress = progress
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
         if cfg.non_stationary and cfg.change_points is None:
@@ -132,11 +135,35 @@ class Trainer:
             self._write_meta("running")
 
     # ------------------------------------------------------------------ run directory
+    def _acquire_lock(self):  # noqa: ANN202 - an open file object
+        """Hold an exclusive lock on the run directory while this trainer lives.
+
+        Two trainings writing one directory would corrupt each other's records; the OS releases the
+        lock when the process ends, even on SIGKILL."""
+        import fcntl
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        fh = open(self.out / ".lock", "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise RunDirError(f"{self.out} is in use by another training (its .lock is held)") from None
+        return fh
+
+    def release(self) -> None:
+        """Give up the run directory's lock (also happens when the process ends)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
     def _prepare_dir(self, resume: bool, overwrite: bool) -> None:
         cfg_path = self.out / "config.yaml"
         if resume:
             if not (self.out / CHECKPOINT).exists() and not (self.out / (CHECKPOINT + ".prev")).exists():
                 raise RunDirError(f"--resume: {self.out} holds no run to resume (no {CHECKPOINT})")
+            if self._want_lock:
+                self._lock = self._acquire_lock()
             return
         if cfg_path.exists() and not overwrite:
             try:
@@ -150,6 +177,8 @@ class Trainer:
                 )
             raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
         self.out.mkdir(parents=True, exist_ok=True)
+        if self._want_lock:
+            self._lock = self._acquire_lock()
         if overwrite:
             for name in (CHECKPOINT, CHECKPOINT + ".prev", "returns.npy", "evals.csv", "meta.json"):
                 (self.out / name).unlink(missing_ok=True)
@@ -249,6 +278,7 @@ class Trainer:
                 bar.close()
             if self._writer is not None:
                 self._writer.close()
+                self._writer = None
         return status
 
     def _loop(self, bar, until: int) -> str:

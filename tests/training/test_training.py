@@ -139,3 +139,14 @@ def test_tensorboard_logs_losses_sigma_priorities_returns(tmp_path, tiny):
             "replay/max_priority", "replay/mean_leaf_priority", "apsn/sigma_run1_agent2"} <= tags
     returns = [e.value for e in ea.Scalars("train/return")]
     assert len(returns) == 6 and np.allclose(returns[-1], load_record(out).returns[:, -5:].mean(), rtol=1e-5)
+
+
+def test_a_run_directory_in_use_is_refused(tmp_path, tiny):
+    cfg = build_config("maddpg", "navigation", overrides={**tiny, "runs": 1, "episodes": 20})
+    first = Trainer(cfg, tmp_path / "r", progress=False)
+    first.train(until=10)
+    with pytest.raises(RunDirError, match="in use by another training"):
+        Trainer(cfg, tmp_path / "r", resume=True, progress=False)
+    load_trainer(tmp_path / "r")  # reading (eval, render) needs no lock
+    first.release()
+    assert Trainer(cfg, tmp_path / "r", resume=True, progress=False).train() == "done"
