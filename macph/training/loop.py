@@ -249,7 +249,6 @@ class Trainer:
         self.returns[:, : done.shape[1]] = done
         self.failed = {int(k): v for k, v in state["failed"].items()}
         self._stats = state.get("stats", {})
-        self._buffer_restored = state["buffer"] is not None
         # the evaluation log after the checkpoint is rebuilt from the restored returns
         self._rewrite_evals()
 
