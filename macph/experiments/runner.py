@@ -138,6 +138,7 @@ def reproduce(
 ) -> list[Path]:
     """Run a paper target (or ``all``) and write its report; returns the report files."""
     from macph.experiments.report import write_report
+    from macph.training.checkpoint import atomic_write_bytes
 
     names = list(PROTOCOLS) if target == "all" else [get_protocol(target).name]
     if jobs <= 0:
@@ -148,10 +149,9 @@ def reproduce(
         specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray)
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
         proto_dir = Path(out) / name
-        (proto_dir / "protocol.json").write_text(
-            json.dumps({"name": name, "title": protocol.title, "window": protocol.window, "scale": scale,
-                        "runs": runs, "jobs": [{"run_dir": d, "status": s} for d, s in results]}, indent=2)
-        )
+        record = {"name": name, "title": protocol.title, "window": protocol.window, "scale": scale,
+                  "runs": runs, "jobs": [{"run_dir": d, "status": s} for d, s in results]}
+        atomic_write_bytes(proto_dir / "protocol.json", json.dumps(record, indent=2).encode())
         files += write_report([Path(d) for d, _ in results], proto_dir / "report", window=protocol.window,
                               title=protocol.title, target=name)
     return files
