@@ -51,6 +51,8 @@ class ApsnConfig:
     """Desired action-space distance σ_des: σ grows while the RMS distance d ≤ σ_des, else shrinks (Eq. 14)."""
     alpha: float = 1.01
     """Adaptation factor α_a > 1: σ ← α_a·σ or σ/α_a once per update (Eq. 14)."""
+    sample: bool = False
+    """Act with a Gumbel-softmax sample of the perturbed actor instead of its softmax (False = the design's deterministic acting, Eq. 12)."""
 
     def __post_init__(self) -> None:
         if not self.sigma0 > 0:

@@ -100,8 +100,14 @@ class ParamNoiseExploration:
 
     @torch.no_grad()
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
-        """``obs [R·N, rows, obs_dim] -> softmax of the perturbed actor [R·N, rows, act_dim]`` (deterministic)."""
-        return head_softmax(mlp_forward(self.perturbed, obs, self.activation), self.heads)
+        """``obs [R·N, rows, obs_dim] -> softmax of the perturbed actor [R·N, rows, act_dim]``.
+
+        Deterministic by default; with ``ApsnConfig.sample`` a Gumbel-softmax sample of the perturbed
+        logits, so the replayed actions have the same kind of distribution as the actor update's."""
+        logits = mlp_forward(self.perturbed, obs, self.activation)
+        if self.cfg.sample:
+            return gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+        return head_softmax(logits, self.heads)
 
     @torch.no_grad()
     def distance(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> Tensor:

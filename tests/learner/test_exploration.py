@@ -137,3 +137,18 @@ def test_act_over_worlds_matches_act_per_world(name, spec):
     batched = L.act(obs, explore=explore)
     for w in range(3):
         assert np.allclose(batched[:, w], L.act(np.ascontiguousarray(obs[:, w]), explore=explore), atol=1e-6)
+
+
+def test_apsn_sample_switch_acts_stochastically_on_the_perturbed_actor():
+    from macph.spec import EnvSpec
+
+    spec = EnvSpec(n_agents=2, obs_dim=21, act_heads=(5, 10))
+    obs = np.random.default_rng(0).random((3, 2, 21), dtype=np.float32)
+    det = Learner(make_preset("map", hidden=8), spec, num_runs=3, seed=0)
+    np.testing.assert_array_equal(det.act(obs), det.act(obs))  # the design's default: deterministic
+    sto = Learner(make_preset("map", hidden=8, apsn={"sample": True}), spec, num_runs=3, seed=0)
+    a1, a2 = sto.act(obs), sto.act(obs)
+    assert not np.array_equal(a1, a2)
+    for a in (a1, a2):  # still one soft vector per head
+        np.testing.assert_allclose(a[..., :5].sum(-1), 1.0, rtol=1e-5)
+        np.testing.assert_allclose(a[..., 5:].sum(-1), 1.0, rtol=1e-5)
