@@ -1,5 +1,5 @@
 # One-command set-up: each target creates .venv when it is missing.
-PY ?= python3.11
+PY ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
