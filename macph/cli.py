@@ -37,6 +37,14 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (*USER_ERRORS, CheckpointError, RunDirError)
 
 
+def _print_result(status: str, out_dir: Path) -> None:
+    """The final status line and, for a finished run, its summary."""
+    typer.echo(f"{status}: {out_dir}")
+    summary = out_dir / "summary.md"
+    if status == "done" and summary.exists():
+        typer.echo(summary.read_text())
+
+
 def _config_help() -> str:
     """Every config field with its default, for ``macph train --help``."""
     from macph.configs import field_docs
@@ -97,10 +105,7 @@ def train(
         )
     except _user_errors() as exc:
         _fail(str(exc))
-    typer.echo(f"{status}: {out_dir}")
-    summary = out_dir / "summary.md"
-    if status == "done" and summary.exists():
-        typer.echo(summary.read_text())
+    _print_result(status, out_dir)
     if status == "interrupted":
         raise typer.Exit(130)
 
@@ -218,10 +223,7 @@ def demo(
                 typer.echo(f"wrote {p}")
     except _user_errors() as exc:
         _fail(str(exc))
-    typer.echo(f"{status}: {out_dir}")
-    summary = out_dir / "summary.md"
-    if summary.exists():
-        typer.echo(summary.read_text())
+    _print_result(status, out_dir)
 
 
 def main() -> None:

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from macph.configs import ConfigError
-from macph.training.checkpoint import load_checkpoint
 from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
 from macph.training.loop import CHECKPOINT, RunDirError, Trainer, make_env
 
@@ -132,12 +131,3 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
         save_gif(frames, path)
         paths.append(path)
     return paths
-
-
-def latest_checkpoint_episode(run_dir: str | Path) -> int:
-    """Episodes completed in a run directory's checkpoint (0 when there is none)."""
-    path = Path(run_dir) / CHECKPOINT
-    if not path.exists():
-        return 0
-    state, _ = load_checkpoint(path)
-    return int(state["loop"]["episode"])
