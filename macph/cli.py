@@ -189,11 +189,14 @@ def reproduce(
     jobs: int = typer.Option(1, help="Configurations trained at once in a local process pool."),
     ray: bool = typer.Option(False, "--ray", help="Dispatch configurations as Ray tasks (needs `pip install macph[ray]`)."),
     progress: bool = typer.Option(True, help="Show progress bars."),
+    only: str = typer.Option("", help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call."),
 ) -> None:
     try:
         from macph.experiments.runner import reproduce as run_reproduce
 
-        files = run_reproduce(target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress)
+        wanted = [w.strip() for w in only.split(",") if w.strip()] or None
+        files = run_reproduce(target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress,
+                              only=wanted)
     except _user_errors() as exc:
         _fail(str(exc))
     for f in files:

@@ -135,18 +135,36 @@ def reproduce(
     jobs: int = 1,
     use_ray: bool = False,
     progress: bool = True,
+    only: Iterable[str] | None = None,
 ) -> list[Path]:
-    """Run a paper target (or ``all``) and write its report; returns the report files."""
+    """Run a paper target (or ``all``) and write its report; returns the report files.
+
+    ``only`` keeps the jobs whose preset or job name is listed (e.g. ``("macph", "maddpg")``), so the
+    configurations that matter most can be trained first; the report then covers the jobs that are
+    done, and a later call without ``only`` skips them.
+    """
     from macph.experiments.report import write_report
     from macph.training.checkpoint import atomic_write_bytes
 
     names = list(PROTOCOLS) if target == "all" else [get_protocol(target).name]
     if jobs <= 0:
         raise ValueError(f"--jobs must be > 0, got {jobs}")
+    wanted = set(only or ())
+    if wanted:
+        known = {j.preset for n in names for j in PROTOCOLS[n].jobs} | {j.name for n in names for j in PROTOCOLS[n].jobs}
+        unknown = sorted(wanted - known)
+        if unknown:
+            raise ValueError(f"--only {', '.join(unknown)}: not a preset or job of {target}; "
+                             f"choose from {', '.join(sorted(known))}")
     files: list[Path] = []
     for name in names:
         protocol = PROTOCOLS[name]
         specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray)
+        if wanted:
+            keep = {str(Path(out) / name / j.name) for j in protocol.jobs if j.preset in wanted or j.name in wanted}
+            specs = [s for s in specs if s.run_dir in keep]
+            if not specs:
+                continue
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
         proto_dir = Path(out) / name
         record = {"name": name, "title": protocol.title, "window": protocol.window, "scale": scale,

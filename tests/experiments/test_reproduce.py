@@ -46,3 +46,20 @@ def test_reproduce_refuses_a_different_scale_in_the_same_folder(tmp_path):
     assert runner.invoke(app, [*args, "--scale", "0.002"]).exit_code == 0
     res = runner.invoke(app, [*args, "--scale", "0.003"])
     assert res.exit_code == 2 and "different config" in res.output
+
+
+def test_reproduce_only_trains_the_named_jobs_and_refuses_unknown_names(tmp_path):
+    args = ["reproduce", "table5", "--scale", "0.002", "--runs", "1", "--out", str(tmp_path), "--no-progress"]
+    res = runner.invoke(app, [*args, "--only", "macph,communication-ns-maddpg"])
+    assert res.exit_code == 0, res.output
+    trained = sorted(p.name for p in (tmp_path / "table5").iterdir() if (p / "meta.json").exists())
+    assert trained == ["communication-ns-macph", "communication-ns-maddpg"]
+    proto = json.loads((tmp_path / "table5" / "protocol.json").read_text())
+    assert len(proto["jobs"]) == 2
+    bad = runner.invoke(app, [*args, "--only", "macph,qmix"])
+    assert bad.exit_code == 2 and "qmix" in bad.output and "not a preset or job" in bad.output
+    rest = runner.invoke(app, args)  # the full target trains the other two and skips these
+    assert rest.exit_code == 0, rest.output
+    statuses = {j["run_dir"].rsplit("/", 1)[-1]: j["status"]
+                for j in json.loads((tmp_path / "table5" / "protocol.json").read_text())["jobs"]}
+    assert statuses["communication-ns-macph"] == "skipped" and statuses["communication-ns-ddpg"] == "done"
