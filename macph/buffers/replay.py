@@ -29,6 +29,13 @@ Run independence
     sequence of batch sizes, run r's own data and priorities): changing another run's data or
     priorities leaves them unchanged, bit for bit. Across runs the draws are disjoint parts of one
     PCG64 stream, i.e. statistically independent.
+
+Shared batches (``groups = 1``)
+    When all agents of a run share one set of networks (``LearnerConfig.share_params``), a run draws
+    one set of B slots (one sum-tree per run, T = R) and every learning agent's batch is that same
+    set: ``obs``/``act``/``next_obs`` and ``weights``/``indices`` are broadcast views along the
+    learning-agent axis (no copies), ``rew``/``done`` still hold each agent's own values. A slot's
+    new priority is the max of the agents' |δ| (as the max over twin critics).
 """
 
 from __future__ import annotations
@@ -73,12 +80,21 @@ class ReplayBuffer(ABC):
         act_dim: action size per agent.
         capacity: transitions kept per run (FIFO ring).
         seed: seeds this buffer's sampling generator (see the module docstring).
+        groups: sampling groups per run: ``n_agents`` (the default: every agent draws its own batch)
+            or 1 (one batch per run shared by all agents; see the module docstring).
     """
 
     kind: str = ""
 
     def __init__(
-        self, num_runs: int, n_agents: int, obs_dim: int, act_dim: int, capacity: int, seed: int
+        self,
+        num_runs: int,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        capacity: int,
+        seed: int,
+        groups: int | None = None,
     ) -> None:
         for name, value in (
             ("num_runs", num_runs),
@@ -92,6 +108,10 @@ class ReplayBuffer(ABC):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.num_runs, self.n_agents = int(num_runs), int(n_agents)
+        groups = self.n_agents if groups is None else groups
+        if isinstance(groups, bool) or groups not in (1, self.n_agents):
+            raise ValueError(f"groups must be 1 or n_agents ({self.n_agents}), got {groups!r}")
+        self.groups = int(groups)
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.capacity = int(capacity)
         self.seed = int(seed)
@@ -199,11 +219,12 @@ class ReplayBuffer(ABC):
 
     @abstractmethod
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
-        """Slots ``[R, N, B]`` int64 and IS weights ``[R, N, B]`` float for one batch."""
+        """Slots ``[R, L, B]`` int64 and IS weights ``[R, L, B]`` float for one batch (L = ``groups``)."""
 
     def _gather(self, indices: np.ndarray, weights: np.ndarray) -> Batch:
-        """Gather the joint transitions at ``indices [R, N, B]`` into a ``Batch``."""
-        R, N, B = indices.shape
+        """Gather the joint transitions at ``indices [R, L, B]`` into a ``Batch`` (``[R, N, B, ...]``)."""
+        R, L, B = indices.shape
+        N = self.n_agents
         F = self.row_width
         # Row (slot s, run r) of the [capacity * R, F] view is s * R + r.
         rows = (indices * R + np.arange(R, dtype=np.int64)[:, None, None]).reshape(-1)
@@ -213,12 +234,17 @@ class ReplayBuffer(ABC):
         def joint(name: str, *feat: int) -> torch.Tensor:
             # index_select from the column block (a strided view) writes a contiguous result
             # directly: cheaper than gathering whole rows and copying the blocks out again.
-            return table[:, self._cols[name][0]].index_select(0, rows_t).view(R, N, B, N, *feat)
+            x = table[:, self._cols[name][0]].index_select(0, rows_t).view(R, L, B, N, *feat)
+            return x if L == N else x.expand(R, N, B, N, *feat)  # shared batch: a broadcast view
 
         def own(name: str) -> torch.Tensor:
             # The learning agent's own scalar: element (row, column start + i) of the flat storage.
             col = self._cols[name][0].start + np.arange(N, dtype=np.int64)[None, :, None]
-            return self._data.view(-1).take(torch.from_numpy((rows.reshape(R, N, B) * F + col).reshape(-1))).view(R, N, B)
+            return self._data.view(-1).take(torch.from_numpy((rows.reshape(R, L, B) * F + col).reshape(-1))).view(R, N, B)
+
+        def spread(x: np.ndarray, dtype: type) -> torch.Tensor:
+            t = torch.from_numpy(np.ascontiguousarray(x, dtype=dtype))
+            return t if L == N else t.expand(R, N, B)
 
         return Batch(
             obs=joint("obs", self.obs_dim),
@@ -226,8 +252,8 @@ class ReplayBuffer(ABC):
             rew=own("rew"),
             next_obs=joint("next_obs", self.obs_dim),
             done=own("done"),
-            weights=torch.from_numpy(np.ascontiguousarray(weights, dtype=np.float32)),
-            indices=torch.from_numpy(np.ascontiguousarray(indices, dtype=np.int64)),
+            weights=spread(weights, np.float32),
+            indices=spread(indices, np.int64),
         )
 
     # ------------------------------------------------------------------ priorities
@@ -249,6 +275,7 @@ class ReplayBuffer(ABC):
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "capacity": self.capacity,
+            "groups": self.groups,
             "ptr": self._ptr,
             "size": self._size,
             # A tensor over exactly the filled prefix (not a view of the whole ring), so torch.save
@@ -265,6 +292,10 @@ class ReplayBuffer(ABC):
                     f"load_state_dict: {key} mismatch: checkpoint has {state.get(key)!r}, "
                     f"this buffer has {getattr(self, key)!r}"
                 )
+        if state.get("groups", self.n_agents) != self.groups:  # checkpoints before groups existed: n_agents
+            raise ValueError(
+                f"load_state_dict: groups mismatch: checkpoint has {state.get('groups')!r}, this buffer has {self.groups!r}"
+            )
         size, ptr = int(state["size"]), int(state["ptr"])
         data = _to_numpy(state["data"])
         if data.shape != (size, self.num_runs, self.row_width):
@@ -289,7 +320,7 @@ class UniformReplay(ReplayBuffer):
     kind = "uniform"
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
-        shape = (self.num_runs, self.n_agents, batch_size)
+        shape = (self.num_runs, self.groups, batch_size)
         # floor(u * len) rather than rng.integers: a fixed number of draws per call, so run r's
         # uniforms never depend on anything but the call sequence (see the module docstring).
         u = self._rng.random(shape)
@@ -298,7 +329,7 @@ class UniformReplay(ReplayBuffer):
 
 
 class PrioritisedReplay(ReplayBuffer):
-    """Proportional prioritised replay (Schaul et al. 2016), one sum-tree per (run, agent).
+    """Proportional prioritised replay (Schaul et al. 2016), one sum-tree per (run, agent group).
 
     Sampling is stratified (baselines): P(i) = p_i^alpha / sum_k p_k^alpha; IS weights
     w = (len * P)^-beta, normalised by the largest weight in that (run, agent)'s batch. A new
@@ -324,27 +355,28 @@ class PrioritisedReplay(ReplayBuffer):
         seed: int,
         alpha: float = 0.6,
         eps: float = 1e-6,
+        groups: int | None = None,
     ) -> None:
-        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed)
+        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, groups)
         if not alpha >= 0:
             raise ValueError(f"alpha must be >= 0, got {alpha}")
         if not eps > 0:
             raise ValueError(f"eps must be > 0, got {eps}")
         self.alpha, self.eps = float(alpha), float(eps)
-        self.num_trees = self.num_runs * self.n_agents
+        self.num_trees = self.num_runs * self.groups
         self.tree = SumTree(self.num_trees, self.capacity)
-        """The T = R * N sum-trees (row r * N + i), leaves p^alpha. Read it after ``flush()``."""
+        """The T = R * L sum-trees (row r * L + i), leaves p^alpha. Read it after ``flush()``."""
         self._max_p = np.ones(self.num_trees, dtype=np.float64)
         self._pending = 0  # slots added since the last flush (the newest ones before _ptr)
 
     def _tree_bytes_per_slot_per_run(self) -> int:
-        # float64 [T, 2 * n_leaves]: per slot of one run, N trees * 2 nodes * 8 bytes * rounding.
-        return round(self.n_agents * 2 * 8 * self.tree.n_leaves / self.capacity)
+        # float64 [T, 2 * n_leaves]: per slot of one run, L trees * 2 nodes * 8 bytes * rounding.
+        return round(self.groups * 2 * 8 * self.tree.n_leaves / self.capacity)
 
     @property
     def max_priority(self) -> np.ndarray:
-        """Running max priority (before alpha) per (run, agent), ``[R, N]`` (a copy)."""
-        return self._max_p.reshape(self.num_runs, self.n_agents).copy()
+        """Running max priority (before alpha) per (run, agent group), ``[R, L]`` (a copy)."""
+        return self._max_p.reshape(self.num_runs, self.groups).copy()
 
     def _on_add(self) -> None:
         self._pending += 1
@@ -370,7 +402,7 @@ class PrioritisedReplay(ReplayBuffer):
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         slots, w = self._sample_prioritised(batch_size, beta)
-        shape = (self.num_runs, self.n_agents, batch_size)
+        shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
 
     def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
@@ -380,7 +412,8 @@ class PrioritisedReplay(ReplayBuffer):
             indices: ``[R, N, B]`` slots (``Batch.indices``).
             td_abs: ``[R, N, B]`` absolute TD errors of those transitions (the abs is re-taken).
 
-        A slot repeated within one (run, agent) row keeps the value of its last occurrence.
+        A slot repeated within one (run, agent) row keeps the value of its last occurrence. With
+        ``groups = 1`` the agents' batches are one shared draw, and a slot takes the max over agents.
         """
         idx, td = self._check_priority_args(indices, td_abs)
         self._apply_priorities(idx, td)
@@ -400,6 +433,10 @@ class PrioritisedReplay(ReplayBuffer):
             raise ValueError(f"update_priorities: indices must lie in [0, len={self._size})")
         if not np.all(np.isfinite(td)):
             raise ValueError("update_priorities: td_abs must be finite")
+        if self.groups != N:  # one shared draw per run: the agents' rows are the same slots
+            if not np.array_equal(idx, np.broadcast_to(idx[:, :1], idx.shape)):
+                raise ValueError("update_priorities: with groups=1 every agent's indices must be the run's one shared draw")
+            idx, td = idx[:, :1], np.abs(td).max(axis=1, keepdims=True)
         return idx.astype(np.int64), td
 
     def _apply_priorities(self, idx: np.ndarray, td: np.ndarray) -> None:
@@ -470,8 +507,9 @@ class CompositeReplay(PrioritisedReplay):
         recent: int = 128,
         alpha: float = 0.6,
         eps: float = 1e-6,
+        groups: int | None = None,
     ) -> None:
-        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps)
+        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps, groups=groups)
         if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
             raise ValueError(f"recent must be a positive int, got {recent!r}")
         if recent >= self.capacity:
@@ -491,7 +529,7 @@ class CompositeReplay(PrioritisedReplay):
         T = self.num_trees
         slots = np.concatenate([np.broadcast_to(recent, (T, k)), d_slots], axis=1)
         w = np.concatenate([np.ones((T, k)), d_w], axis=1)
-        shape = (self.num_runs, self.n_agents, batch_size)
+        shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
 
     def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
@@ -519,11 +557,15 @@ class CompositeReplay(PrioritisedReplay):
 
 
 def make_buffer(
-    cfg: ReplayConfig, num_runs: int, n_agents: int, obs_dim: int, act_dim: int, seed: int
+    cfg: ReplayConfig, num_runs: int, n_agents: int, obs_dim: int, act_dim: int, seed: int, groups: int | None = None
 ) -> ReplayBuffer:
-    """Build the buffer ``cfg.kind`` names: the one place the replay kind is read."""
+    """Build the buffer ``cfg.kind`` names: the one place the replay kind is read.
+
+    ``groups``: sampling groups per run (``LearnerConfig.agent_groups``; default ``n_agents``).
+    """
     common = dict(
-        num_runs=num_runs, n_agents=n_agents, obs_dim=obs_dim, act_dim=act_dim, capacity=cfg.capacity, seed=seed
+        num_runs=num_runs, n_agents=n_agents, obs_dim=obs_dim, act_dim=act_dim, capacity=cfg.capacity, seed=seed,
+        groups=groups,
     )
     if cfg.kind == "uniform":
         return UniformReplay(**common)

@@ -12,6 +12,8 @@ Each switch is read in exactly one place:
 - ``target_noise`` -> the target computation (:meth:`macph.learner.learner.Learner.td_target`)
 - ``policy_delay`` -> the update schedule (:meth:`macph.learner.learner.Learner.update`)
 - ``replay``       -> ``macph.buffers.make_buffer`` (the learner only sees the batches)
+- ``share_params`` -> :meth:`LearnerConfig.agent_groups` (how many agent groups own networks, batches
+  and priorities per run: N, or 1 when all agents share)
 """
 
 from __future__ import annotations
@@ -107,6 +109,12 @@ class LearnerConfig:
     """Critic regression loss, IS-weighted: ``mse`` (paper Eq. 9) or ``huber`` (Eq. 16)."""
     huber_delta: float = 1.0
     """Threshold Δ of the Huber loss (Eq. 15)."""
+    share_params: bool = False
+    """One actor and one critic per run, shared by all agents (BenchMARL's ``share_policy_params`` and
+    ``share_param_critic``), trained on one joint batch per run; the central critic then outputs one Q
+    per agent, and the actor loss replaces every agent's action by the policy's. Not part of the paper's
+    algorithms (they train N independent networks): for parameter-sharing studies and like-for-like
+    speed comparisons (docs/design-choices.md §Parameter sharing)."""
     update_threads: int = 0
     """Torch intra-op threads used inside :meth:`~macph.learner.learner.Learner.update` only (restored
     afterwards); 0 = keep the process's setting (``TrainConfig.threads``). Acting runs tiny ops that are
@@ -129,6 +137,8 @@ class LearnerConfig:
             _fail(c, "n_layers", self.n_layers, "a positive int")
         if self.activation not in ("relu", "tanh"):
             _fail(c, "activation", self.activation, "'relu' or 'tanh'")
+        if not isinstance(self.share_params, bool):
+            _fail(c, "share_params", self.share_params, "a bool")
         if not (isinstance(self.update_threads, int) and not isinstance(self.update_threads, bool) and self.update_threads >= 0):
             _fail(c, "update_threads", self.update_threads, "an int >= 0")
         if not (isinstance(self.batch_size, int) and self.batch_size > 0):
@@ -163,6 +173,11 @@ class LearnerConfig:
                     f"LearnerConfig.replay.recent must be < batch_size ({self.batch_size}) for composite "
                     f"replay (the batch is all |T| recent transitions plus |B| - |T| prioritised ones), got {recent!r}"
                 )
+
+    def agent_groups(self, n_agents: int) -> int:
+        """L, the agent groups per run that own networks, batches and priorities: ``n_agents``, or 1
+        with ``share_params`` (the one place that reads that switch)."""
+        return 1 if self.share_params else int(n_agents)
 
     @property
     def n_critics(self) -> int:

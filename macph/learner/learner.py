@@ -36,6 +36,15 @@ Differences from the original (sequential, per-agent TF1) code, all deliberate:
 - Adam's ε is placed as in PyTorch (``m̂ / (sqrt(v̂) + ε)``), TF1 adds ε to ``sqrt(v)`` before the bias
   correction; with ε = 1e-8 this is immaterial.
 
+Parameter sharing (``LearnerConfig.share_params``, not one of the paper's algorithms): every run owns
+one actor and one critic for all its agents (L = 1 agent group instead of N), trained on one joint
+batch per run (the buffer's ``groups = 1``). Actor rows are the run's ``(b, j)`` observations, the
+central critic takes the joint ``(o, a)`` once and outputs one Q per agent (agent j's Q regresses on
+agent j's reward), the actor loss replaces *every* agent's action by a fresh sample of the shared
+policy (BenchMARL/TorchRL's multi-agent DDPG loss), and each shared network's loss is the mean of the
+agents' losses. With ``critic="local"`` the shared critic sees ``[o_j, a_j]`` rows (parameter-shared
+independent DDPG).
+
 Threads: the update uses torch's intra-op threads for its matmuls. On a machine whose cores are
 also busy with other processes, ``torch.set_num_threads(1)`` is usually faster: a descheduled OpenMP
 thread stalls every parallel op (see ``bench/update_speed.py --threads``).
@@ -58,7 +67,14 @@ from macph.learner.losses import add_target_noise, critic_loss, gumbel_softmax, 
 from macph.learner.networks import init_mlp, layer_sizes, mlp_forward, run_generators
 from macph.spec import EnvSpec
 
-__all__ = ["Learner", "make_critic_input", "clip_grad_norm_per_group_", "CentralCriticInput", "LocalCriticInput"]
+__all__ = [
+    "Learner",
+    "make_critic_input",
+    "clip_grad_norm_per_group_",
+    "CentralCriticInput",
+    "LocalCriticInput",
+    "SharedCriticInput",
+]
 
 
 class SamplingBuffer(Protocol):
@@ -82,11 +98,22 @@ def _own(x: Tensor) -> Tensor:
 class CentralCriticInput:
     """MADDPG's centralised critic input: ``[o_0, …, o_{N−1}, a_0, …, a_{N−1}]`` (all obs, then all acts)."""
 
+    out_dim = 1
+    """Q values per critic: one (the learning agent's)."""
+
     def __init__(self, n_agents: int, obs_dim: int, act_dim: int) -> None:
         self.N, self.od, self.ad = n_agents, obs_dim, act_dim
         self.in_dim = n_agents * (obs_dim + act_dim)
         # eye[0, i, 0, j, 0] = (i == j): selects the learning agent's own action slot.
         self._eye = torch.eye(n_agents, dtype=torch.bool).reshape(1, n_agents, 1, n_agents, 1)
+
+    actor_obs = staticmethod(_own)
+    """Actor rows of a batch: each learning agent's own observations ``[R·N, B, od]``."""
+
+    @staticmethod
+    def q_layout(q: Tensor, C: int, R: int, N: int, B: int) -> Tensor:
+        """Critic output ``[C·R·N, B, 1] -> [C, R, N, B]``."""
+        return q.reshape(C, R, N, B)
 
     def critic_input(self, obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
         """``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad] -> ([R·N, B, N·od], [R·N, B, N·ad])``.
@@ -119,6 +146,12 @@ class CentralCriticInput:
 class LocalCriticInput:
     """Independent DDPG learners: agent i's critic sees only ``[o_i, a_i]``."""
 
+    out_dim = 1
+    """Q values per critic: one (the learning agent's)."""
+    actor_obs = staticmethod(_own)
+    """Actor rows of a batch: each learning agent's own observations ``[R·N, B, od]``."""
+    q_layout = staticmethod(CentralCriticInput.q_layout)
+
     def __init__(self, n_agents: int, obs_dim: int, act_dim: int) -> None:
         self.N, self.od, self.ad = n_agents, obs_dim, act_dim
         self.in_dim = obs_dim + act_dim
@@ -137,8 +170,58 @@ class LocalCriticInput:
         return _own(obs), own_act
 
 
-def make_critic_input(cfg: LearnerConfig, spec: EnvSpec) -> CentralCriticInput | LocalCriticInput:
+class SharedCriticInput:
+    """One network per run shared by its agents, on the run's one joint batch (``share_params``).
+
+    The batch's learning-agent axis is a broadcast of one draw (``groups = 1``), so ``x[:, 0]`` is the
+    run's batch ``[R, B, N, d]``. Actor rows are ``(b, j)``: ``[R, B·N, od]``, a view. Central: the
+    critic reads ``[o_0..o_{N−1}, a_0..a_{N−1}]`` once per transition and outputs N values (agent j's
+    Q); local: it reads ``[o_j, a_j]`` rows and outputs one.
+    """
+
+    def __init__(self, n_agents: int, obs_dim: int, act_dim: int, central: bool) -> None:
+        self.N, self.od, self.ad, self.central = n_agents, obs_dim, act_dim, central
+        self.in_dim = n_agents * (obs_dim + act_dim) if central else obs_dim + act_dim
+        self.out_dim = n_agents if central else 1
+
+    @staticmethod
+    def actor_obs(obs: Tensor) -> Tensor:
+        """``[R, N, B, N, od] -> [R, B·N, od]``: every agent's observation of the run's batch, rows (b, j)."""
+        R, _, B, N, od = obs.shape
+        return obs[:, 0].reshape(R, B * N, od)
+
+    @staticmethod
+    def q_layout(q: Tensor, C: int, R: int, N: int, B: int) -> Tensor:
+        """Critic output (``[C·R, B, N]`` central, ``[C·R, B·N, 1]`` local) ``-> [C, R, N, B]`` (a view)."""
+        return q.reshape(C, R, B, N).transpose(2, 3)
+
+    def _rows(self, x: Tensor) -> Tensor:
+        R, _, B, N, d = x.shape
+        return x[:, 0].reshape(R, B, N * d) if self.central else x[:, 0].reshape(R, B * N, d)
+
+    def _acts(self, a: Tensor, B: int) -> Tensor:
+        """Policy actions in actor rows ``[R, B·N, ad]`` to the critic's action part."""
+        return a.reshape(a.shape[0], B, self.N * self.ad) if self.central else a
+
+    def critic_input(self, obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
+        """The run's joint batch as the shared critic's input parts."""
+        return self._rows(obs), self._rows(act)
+
+    def target_input(self, next_obs: Tensor, policy: Policy) -> tuple[Tensor, Tensor]:
+        """Critic input at ``(o', a')``, ``a'_j`` = the shared target actor at ``o'_j``, one pass per run."""
+        return self._rows(next_obs), self._acts(policy(self.actor_obs(next_obs)), next_obs.shape[2])
+
+    def actor_input(self, obs: Tensor, act: Tensor, own_act: Tensor) -> tuple[Tensor, Tensor]:
+        """Critic input with *every* agent's action replaced by the policy's ``own_act [R, B·N, ad]``."""
+        return self._rows(obs), self._acts(own_act, obs.shape[2])
+
+
+def make_critic_input(cfg: LearnerConfig, spec: EnvSpec) -> CentralCriticInput | LocalCriticInput | SharedCriticInput:
     """The critic input builder chosen by ``cfg.critic`` (the only place that reads that switch)."""
+    if cfg.critic not in ("central", "local"):
+        raise ValueError(f"LearnerConfig.critic must be 'central' or 'local', got {cfg.critic!r}")
+    if cfg.agent_groups(spec.n_agents) == 1 and spec.n_agents > 1:
+        return SharedCriticInput(spec.n_agents, spec.obs_dim, spec.act_dim, central=cfg.critic == "central")
     if cfg.critic == "central":
         return CentralCriticInput(spec.n_agents, spec.obs_dim, spec.act_dim)
     if cfg.critic == "local":
@@ -190,6 +273,7 @@ class Learner:
             raise ValueError(f"num_runs must be >= 1, got {num_runs}")
         self.cfg, self.spec = cfg, spec
         self.R, self.N = int(num_runs), spec.n_agents
+        self.L = cfg.agent_groups(self.N)  # agent groups that own networks: N, or 1 when shared
         self.od, self.ad, self.heads = spec.obs_dim, spec.act_dim, tuple(spec.act_heads)
         self.C = cfg.n_critics
         self.seed = int(seed)
@@ -197,12 +281,12 @@ class Learner:
 
         gens = run_generators(self.seed, self.R, stream=0)
         a_sizes = layer_sizes(self.od, self.ad, cfg.hidden, cfg.n_layers)
-        c_sizes = layer_sizes(self.ci.in_dim, 1, cfg.hidden, cfg.n_layers)
+        c_sizes = layer_sizes(self.ci.in_dim, self.ci.out_dim, cfg.hidden, cfg.n_layers)
         # Targets are initialised randomly and independently (no hard copy), as the original MADDPG.
-        self.actor = init_mlp(a_sizes, (1, self.R, self.N), gens)
-        self.critic = init_mlp(c_sizes, (self.C, self.R, self.N), gens)
-        self.actor_target = init_mlp(a_sizes, (1, self.R, self.N), gens)
-        self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.N), gens)
+        self.actor = init_mlp(a_sizes, (1, self.R, self.L), gens)
+        self.critic = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
+        self.actor_target = init_mlp(a_sizes, (1, self.R, self.L), gens)
+        self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
         for p in self.actor + self.critic:
             p.requires_grad_(True)
         # Views sharing the actor's storage, without autograd: the optimiser and load_state_dict
@@ -221,7 +305,7 @@ class Learner:
 
         self.gen = torch.Generator()
         self.gen.manual_seed(_seed_of(self.seed, 1 << 20))
-        self.exploration = make_exploration(cfg, self.heads, self.R, self.N, self.gen, self.actor)
+        self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor)
         self.n_updates = 0
         self.n_actor_updates = 0
         self._last_actor_loss = torch.zeros(self.R, self.N)
@@ -245,8 +329,10 @@ class Learner:
         lead = o.shape[1:-2]
         E = int(np.prod(lead)) if lead else 1
         # Acting runs every env step: detached parameter views (kept in sync by in-place updates)
-        # need no autograd context, and one world per run needs no transposes.
-        x = o.reshape(R * N, 1, od) if E == 1 else o.reshape(R, E, N, od).transpose(1, 2).reshape(R * N, E, od)
+        # need no autograd context, and one world per run needs no transposes. Actor groups are
+        # (r, agent group); a shared actor's rows are its run's (agent, world) pairs.
+        L = self.L
+        x = o.reshape(R * L, N // L, od) if E == 1 else o.reshape(R, E, N, od).transpose(1, 2).reshape(R * L, N // L * E, od)
         if explore:
             a = self.exploration.act(self._actor_view, x)
         else:
@@ -261,16 +347,21 @@ class Learner:
 
     # ------------------------------------------------------------------ pieces of the update
 
-    def _critic_forward(self, params: Sequence[Tensor], x: Sequence[Tensor]) -> Tensor:
-        """All C critics on the same input parts ``x_k [R·N, B, d_k] -> Q [C, R, N, B]``."""
-        B = x[0].shape[1]
-        if self.C > 1:  # twin critics read the same input: repeat it along the group axis
-            x = [p.unsqueeze(0).expand(self.C, *p.shape).reshape(self.C * p.shape[0], *p.shape[1:]) for p in x]
-        return mlp_forward(params, x, self.cfg.activation).reshape(self.C, self.R, self.N, B)
+    def _critic_forward(self, params: Sequence[Tensor], x: Sequence[Tensor], B: int) -> Tensor:
+        """All C critics on the same input parts ``x_k [R·L, rows, d_k] -> Q [C, R, N, B]``."""
+        C = len(params[0]) // (self.R * self.L)
+        if C > 1:  # twin critics read the same input: repeat it along the group axis
+            x = [p.unsqueeze(0).expand(C, *p.shape).reshape(C * p.shape[0], *p.shape[1:]) for p in x]
+        return self.ci.q_layout(mlp_forward(params, x, self.cfg.activation), C, self.R, self.N, B)
+
+    def _group_sum(self, loss: Tensor) -> Tensor:
+        """The scalar to differentiate from per-agent losses ``[..., R, N]``: each network's own loss
+        summed over networks (a shared network's loss is the mean over its agents)."""
+        return loss.sum() if self.L == self.N else loss.mean(dim=-1).sum()
 
     def critic_values(self, obs: Tensor, act: Tensor, target: bool = False) -> Tensor:
         """``Q_c(o, a) [C, R, N, B]`` for batch-layout ``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad]``."""
-        return self._critic_forward(self.critic_target if target else self.critic, self.ci.critic_input(obs, act))
+        return self._critic_forward(self.critic_target if target else self.critic, self.ci.critic_input(obs, act), obs.shape[2])
 
     @torch.no_grad()
     def td_target(self, batch: Batch) -> tuple[Tensor, Tensor]:
@@ -287,7 +378,7 @@ class Learner:
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
 
-        q_next = self._critic_forward(self.critic_target, self.ci.target_input(batch.next_obs, target_policy))
+        q_next = self._critic_forward(self.critic_target, self.ci.target_input(batch.next_obs, target_policy), batch.rew.shape[-1])
         y = batch.rew + cfg.gamma * (1.0 - batch.done.to(batch.rew.dtype)) * q_next.amin(dim=0)
         return y, q_next
 
@@ -307,7 +398,7 @@ class Learner:
         for x in losses:  # each [..., R, N]
             ok &= torch.isfinite(x).reshape(-1, self.R, self.N).all(dim=2).all(dim=0)
         for p in self.critic + self.actor:
-            ok &= torch.isfinite(p).reshape(-1, self.R, p[0].numel() * self.N).all(dim=2).all(dim=0)
+            ok &= torch.isfinite(p).reshape(-1, self.R, p[0].numel() * self.L).all(dim=2).all(dim=0)
         return ok
 
     # ------------------------------------------------------------------ the update
@@ -333,7 +424,13 @@ class Learner:
             torch.set_num_threads(before)
 
     def _update(self, buffer: SamplingBuffer, beta: float) -> dict[str, Tensor]:
-        cfg, R, N = self.cfg, self.R, self.N
+        cfg, R, N, L = self.cfg, self.R, self.N, self.L
+        groups = getattr(buffer, "groups", N)
+        if groups != L:
+            raise ValueError(
+                f"update: the buffer samples {groups} batch(es) per run, this learner trains {L} agent group(s) "
+                f"(build it with make_buffer(..., groups=cfg.agent_groups(n_agents)))"
+            )
         b = buffer.sample(cfg.batch_size, beta)
         B = b.rew.shape[-1]
 
@@ -344,24 +441,24 @@ class Learner:
         lc = critic_loss(cfg.critic_loss, td, b.weights.expand_as(td), cfg.huber_delta)  # [C, R, N]
         for p in self.critic:
             p.grad = None
-        lc.sum().backward()  # sum over groups: each group receives exactly its own loss's gradient
+        self._group_sum(lc).backward()  # sum over networks: each receives exactly its own loss's gradient
         clip_grad_norm_per_group_(self.critic, cfg.grad_clip)
         self.opt_critic.step()
 
         # --- actor every policy_delay-th update (policy gradient Eq. 17 through the Gumbel sample)
         stats: dict[str, Tensor] = {}
-        own_obs = _own(b.obs)  # [R·N, B, od]: each learning agent's own observations
+        own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
         do_actor = self.n_updates % cfg.policy_delay == 0
         if do_actor:
             logits = mlp_forward(self.actor, own_obs, cfg.activation)
             stats.update(self.exploration.adapt(self.actor, own_obs, logits))
             a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
-            critic1 = [p.detach()[: R * N] for p in self.critic]  # Q_1 only, updated critic, no critic grads
-            q_pi = mlp_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), cfg.activation).reshape(R, N, B)
-            la = -q_pi.mean(dim=-1) + cfg.actor_reg * logits.square().mean(dim=(1, 2)).reshape(R, N)
+            critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads
+            q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), B)[0]  # [R, N, B]
+            la = -q_pi.mean(dim=-1) + cfg.actor_reg * logits.square().mean(dim=(1, 2)).reshape(R, L)
             for p in self.actor:
                 p.grad = None
-            la.sum().backward()
+            self._group_sum(la).backward()
             clip_grad_norm_per_group_(self.actor, cfg.grad_clip)
             self.opt_actor.step()
             self._soft_update()
@@ -391,10 +488,14 @@ class Learner:
 
     # ------------------------------------------------------------------ checkpoints
 
+    def _meta(self) -> dict[str, Any]:
+        return {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads,
+                "n_critics": self.C, "agent_groups": self.L}
+
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG."""
         return {
-            "meta": {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads, "n_critics": self.C},
+            "meta": self._meta(),
             "actor": [p.detach().clone() for p in self.actor],
             "critic": [p.detach().clone() for p in self.critic],
             "actor_target": [p.clone() for p in self.actor_target],
@@ -411,9 +512,10 @@ class Learner:
     @torch.no_grad()
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` in place (the optimisers keep pointing at the same tensors)."""
-        meta = {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads, "n_critics": self.C}
+        meta = self._meta()
         got = dict(sd["meta"])
         got["act_heads"] = tuple(got["act_heads"])
+        got.setdefault("agent_groups", got.get("n_agents"))  # checkpoints before parameter sharing
         if got != meta:
             raise ValueError(f"load_state_dict: checkpoint is for {got}, this learner is {meta}")
         for name in ("actor", "critic", "actor_target", "critic_target"):

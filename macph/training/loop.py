@@ -120,7 +120,8 @@ class Trainer:
         self.spec = self.env.spec
         self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
         self.buffer = make_buffer(
-            cfg.learner.replay, cfg.runs, self.spec.n_agents, self.spec.obs_dim, self.spec.act_dim, seed=cfg.seed
+            cfg.learner.replay, cfg.runs, self.spec.n_agents, self.spec.obs_dim, self.spec.act_dim, seed=cfg.seed,
+            groups=cfg.learner.agent_groups(self.spec.n_agents),
         )
         self.state = LoopState()
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
