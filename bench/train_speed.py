@@ -362,43 +362,59 @@ BENCHMARL_OVERRIDES = {
 }
 
 
-def benchmarl_args(args, iterations: int) -> dict:
+def benchmarl_args(args, iterations: int, shared: bool = False) -> dict:
     frames_per_iter = 6000
     steps_per_iter = frames_per_iter // BENCHMARL_OVERRIDES["envs_per_run"]
     ep_len = BENCHMARL_OVERRIDES["episode_length"]
     # fill = one iteration (6000 frames), then `iterations` timed iterations
     fill_ep = steps_per_iter // ep_len
+    extra = {**BENCHMARL_OVERRIDES, "learning_starts": frames_per_iter, "checkpoint_every": 10**6, "eval_every": 10}
+    if shared:  # BenchMARL's defaults share_policy_params / share_param_critic: True
+        extra["learner.share_params"] = True
     return dict(
         preset="maddpg", scenario="navigation", runs=1, seed=0, threads=args.threads,
         update_threads=args.update_threads, fill=fill_ep, timed=iterations * steps_per_iter // ep_len,
-        episode_length=ep_len, extra={**BENCHMARL_OVERRIDES, "learning_starts": frames_per_iter,
-                                      "checkpoint_every": 10**6, "eval_every": 10},
+        episode_length=ep_len, extra=extra,
     )
 
 
+BENCHMARL_VARIANTS = (
+    ("independent networks (the paper's MADDPG)", False),
+    ("shared actor and critic (BenchMARL's default; learner.share_params=true)", True),
+)
+
+
 def print_benchmarl(args, results) -> None:
-    reps = []
-    for k in range(args.repeat):
-        reps.append(run_sub(benchmarl_args(args, args.benchmarl_iterations)))
-        print(f"  benchmarl rep {k}: {reps[-1]['update_ms']:.2f} ms/update", file=sys.stderr, flush=True)
     frames = 100_000
-    per = []
-    for r in reps:
-        E = r["envs_per_run"]
-        steps = frames / E
-        updates = frames / (E * r["update_every"]) * r["updates_per_round"]
-        per.append(steps * r["collect_s_per_step"] + updates * r["update_ms"] / 1e3)
-    r = min(reps, key=lambda r: r["update_ms"])
-    results["benchmarl"] = {"reps": reps, "s_per_100k_frames": per}
-    med, mn = median_min(per)
+    rows, results["benchmarl"] = [], {}
+    for label, shared in BENCHMARL_VARIANTS:
+        reps = []
+        for k in range(args.repeat):
+            reps.append(run_sub(benchmarl_args(args, args.benchmarl_iterations, shared)))
+            print(f"  benchmarl {'shared' if shared else 'independent'} rep {k}: {reps[-1]['update_ms']:.2f} ms/update",
+                  file=sys.stderr, flush=True)
+        per = []
+        for r in reps:
+            E = r["envs_per_run"]
+            steps = frames / E
+            updates = frames / (E * r["update_every"]) * r["updates_per_round"]
+            per.append(steps * r["collect_s_per_step"] + updates * r["update_ms"] / 1e3)
+        r = min(reps, key=lambda r: r["update_ms"])
+        results["benchmarl"]["shared" if shared else "independent"] = {"reps": reps, "s_per_100k_frames": per}
+        med, mn = median_min(per)
+        coll = frames / r["envs_per_run"] * r["collect_s_per_step"]
+        rows.append(f"| {label} | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
+                    f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |")
+        if shared:
+            verdict = "meets" if BENCHMARL_REF_S / med >= 3 else "misses"
     print("\n## BenchMARL MADDPG-shaped work (10 envs, 100-step episodes, 6000 frames/iteration, 1000 steps "
           "of batch 128, 256x256 tanh, |D| 1e6)\n")
-    print("| | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |")
+    print(f"threads {args.threads}, update threads {args.update_threads or args.threads}\n")
+    print("| macph maddpg | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |")
     print("|---|---|---|---|---|")
-    coll = 100_000 / r["envs_per_run"] * r["collect_s_per_step"]
-    print(f"| macph maddpg | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
-          f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |")
-    print(f"Target >= 3× less than {BENCHMARL_REF_S:.0f} s: {'meets' if BENCHMARL_REF_S / med >= 3 else 'misses'}")
+    for row in rows:
+        print(row)
+    print(f"Target >= 3× less than {BENCHMARL_REF_S:.0f} s on the same (shared-parameter) work: {verdict}")
 
 
 if __name__ == "__main__":

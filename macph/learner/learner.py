@@ -237,13 +237,19 @@ def clip_grad_norm_per_group_(params: Sequence[Tensor], max_norm: float) -> None
     ``clip_by_norm`` per variable, as the original clips each variable's gradient and every (run, agent)
     owns its own variables. Groups of one tensor never influence each other.
     """
-    for p in params:
-        g = p.grad
-        if g is None:
-            continue
-        norm = torch.linalg.vector_norm(g.reshape(g.shape[0], -1), dim=1)
-        scale = max_norm / norm.clamp_(min=max_norm)
-        g.mul_(scale.reshape((-1,) + (1,) * (g.dim() - 1)))
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    G = grads[0].shape[0]
+    if any(g.shape[0] != G or g.dim() != grads[0].dim() for g in grads):  # mixed layouts: one by one
+        for g in grads:
+            norm = torch.linalg.vector_norm(g.reshape(g.shape[0], -1), dim=1)
+            g.mul_((max_norm / norm.clamp_(min=max_norm)).reshape((-1,) + (1,) * (g.dim() - 1)))
+        return
+    # the same arithmetic in a few batched calls: norms [T, G], one scale op, one foreach multiply
+    norms = torch.stack([torch.linalg.vector_norm(g.reshape(G, -1), dim=1) for g in grads])
+    scale = (max_norm / norms.clamp_(min=max_norm)).reshape(len(grads), G, *(1,) * (grads[0].dim() - 1))
+    torch._foreach_mul_(grads, list(scale.unbind(0)))
 
 
 def _seed_of(seed: int, *key: int) -> int:
@@ -392,14 +398,14 @@ class Learner:
         """``[R]`` bool: every loss and every online parameter of the run is finite.
 
         Targets and Adam moments are only ever mixed from online parameters and their gradients, so a
-        non-finite value there shows up in the online parameters (or the losses) first.
+        non-finite value there shows up in the online parameters (or the losses) first. A run's sum
+        of a tensor is finite iff all its elements are (a NaN or inf survives the sum), except that a
+        float32 sum overflows for parameters beyond ~1e33, which is divergence all the same: one sum per
+        tensor instead of an elementwise test (this runs on every update).
         """
-        ok = torch.ones(self.R, dtype=torch.bool)
-        for x in losses:  # each [..., R, N]
-            ok &= torch.isfinite(x).reshape(-1, self.R, self.N).all(dim=2).all(dim=0)
-        for p in self.critic + self.actor:
-            ok &= torch.isfinite(p).reshape(-1, self.R, p[0].numel() * self.L).all(dim=2).all(dim=0)
-        return ok
+        sums = [x.reshape(-1, self.R, self.N).sum(dim=(0, 2)) for x in losses]  # each [..., R, N]
+        sums += [p.detach().reshape(-1, self.R, p[0].numel() * self.L).sum(dim=(0, 2)) for p in self.critic + self.actor]
+        return torch.isfinite(torch.stack(sums)).all(dim=0)
 
     # ------------------------------------------------------------------ the update
 

@@ -49,10 +49,12 @@ def test_same_seeds_give_bit_identical_curves(tmp_path, tiny):
     assert not np.array_equal(load_record(a).returns, load_record(c).returns)
 
 
-@pytest.mark.parametrize("preset", ["maddpg", "macph", "matd3"])
+@pytest.mark.parametrize("preset", ["maddpg", "macph", "matd3", "macph-shared"])
 def test_resume_with_buffers_equals_straight_training(tmp_path, tiny, preset):
     """N episodes, stop, resume for N more == 2N straight (replay buffers saved)."""
     over = {**tiny, "runs": 2, "episodes": 40, "save_buffers": True, "change_points": [5, 25]}
+    if preset.endswith("-shared"):
+        preset, over["learner.share_params"] = preset.removesuffix("-shared"), True
     cfg = build_config(preset, "navigation-ns", overrides=over)
     assert Trainer(cfg, tmp_path / "straight", progress=False).train() == "done"
     assert Trainer(cfg, tmp_path / "part", progress=False).train(until=20) == "paused"
