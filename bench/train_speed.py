@@ -113,7 +113,12 @@ def measure_one(args: dict) -> dict:
         upd = learner.update
 
         def update(*a, **k):
-            if not marks:  # the first update: the learning regime starts here
+            # The learning regime is timed from the second update on. The first one also pays a
+            # one-off cost, writing the max-priority leaves of every transition stored before
+            # learning (25,600 per tree at the paper's settings: 0.3-1 s). It stays in the fill
+            # phase, where the projection counts it once, instead of being spread over the few
+            # dozen updates of the timed stretch as if every update paid it.
+            if n_upd[0] == 1 and not marks:
                 marks.update(t=clock(), steps=tr.state.steps, timer=dict(tr.timer), sub=dict(sub))
             n_upd[0] += 1
             return upd(*a, **k)
@@ -171,7 +176,7 @@ def measure_one(args: dict) -> dict:
         }
         # update time per update (arithmetic + sampling + priorities), from the learning regime
         u = learn["update"] + learn["sample"] + learn["priorities"]
-        out["update_ms"] = 1e3 * u / max(1, n_upd[0])
+        out["update_ms"] = 1e3 * u / max(1, n_upd[0] - 1)
         out["collect_s_per_step"] = (learn["world"] + learn["acting"] + learn["buffer_add"] + learn["logging"]) / steps
     return out
 
