@@ -109,7 +109,7 @@ class ReplayBuffer(ABC):
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.num_runs, self.n_agents = int(num_runs), int(n_agents)
         groups = self.n_agents if groups is None else groups
-        if isinstance(groups, bool) or groups not in (1, self.n_agents):
+        if isinstance(groups, bool) or not isinstance(groups, (int, np.integer)) or groups not in (1, self.n_agents):
             raise ValueError(f"groups must be 1 or n_agents ({self.n_agents}), got {groups!r}")
         self.groups = int(groups)
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
@@ -294,7 +294,8 @@ class ReplayBuffer(ABC):
                 )
         if state.get("groups", self.n_agents) != self.groups:  # checkpoints before groups existed: n_agents
             raise ValueError(
-                f"load_state_dict: groups mismatch: checkpoint has {state.get('groups')!r}, this buffer has {self.groups!r}"
+                f"load_state_dict: groups mismatch: checkpoint has {state.get('groups', self.n_agents)!r} sampling "
+                f"group(s) per run, this buffer has {self.groups!r} (share_params differs?)"
             )
         size, ptr = int(state["size"]), int(state["ptr"])
         data = _to_numpy(state["data"])

@@ -70,6 +70,8 @@ RECENT_KEY = "learner.replay.recent"
 SIGMA0_KEY = "learner.apsn.sigma0"
 SIGMA_DES_KEY = "learner.apsn.sigma_des"
 SWEEP_KEYS = (RECENT_KEY, SIGMA0_KEY, SIGMA_DES_KEY)
+SHARED_KEY = "learner.share_params"
+"""Parameter-shared runs are their own group, labelled "(shared)", with no paper number beside them."""
 _SHORT = {RECENT_KEY: "|T|", SIGMA0_KEY: "σ0", SIGMA_DES_KEY: "σdes"}
 _PAPER_DEFAULTS = {
     RECENT_KEY: paper.DEFAULT_RECENT,
@@ -97,10 +99,13 @@ class Group:
     returns: np.ndarray
     """``[sum of runs, common episodes_done]``."""
     records: tuple[RunRecord, ...]
+    shared: bool = False
+    """``learner.share_params``: one network per run for all agents (not one of the paper's algorithms)."""
 
     @property
     def algorithm(self) -> str:
-        return paper.paper_name(self.preset)
+        name = paper.paper_name(self.preset)
+        return f"{name} (shared)" if self.shared else name
 
     @property
     def episodes_done(self) -> int:
@@ -150,10 +155,11 @@ def group_records(
     for rec in records:
         sweep = tuple((k, rec.get(k)) for k in SWEEP_KEYS if rec.get(k) is not None)
         exp = target if target is not None else rec.config.get("experiment")
-        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp)
+        shared = bool(rec.get(SHARED_KEY))
+        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp, shared)
         buckets.setdefault(key, []).append(rec)
     groups = []
-    for (scenario, preset, sweep, cps, every, fine, exp), recs in buckets.items():
+    for (scenario, preset, sweep, cps, every, fine, exp, shared), recs in buckets.items():
         n = min(r.episodes_done for r in recs)
         groups.append(
             Group(
@@ -168,6 +174,7 @@ def group_records(
                 episodes=max(r.episodes for r in recs),
                 returns=np.concatenate([np.asarray(r.returns[:, :n], dtype=np.float64) for r in recs]),
                 records=tuple(recs),
+                shared=shared,
             )
         )
     return groups
@@ -212,7 +219,7 @@ def _figure_window(g: Group) -> int:
 
 def _row_label(g: Group, siblings: Sequence[Group]) -> str:
     # Name the sweep values only when the preset appears more than once in this table.
-    if sum(1 for s in siblings if s.preset == g.preset) > 1 and g.sweep:
+    if sum(1 for s in siblings if s.preset == g.preset and s.shared == g.shared) > 1 and g.sweep:
         return f"{g.algorithm} ({g.sweep_label()})"
     return g.algorithm
 
@@ -220,9 +227,9 @@ def _row_label(g: Group, siblings: Sequence[Group]) -> str:
 def _paper_ref(table: Any, g: Group, siblings: Sequence[Group]) -> Any:
     """The paper's row for ``g``: when the preset has one group here, or this group sits at the
     paper's chosen |T|, σ_0, σ_des (so a sweep's other points get no paper number beside them)."""
-    if table is None:
+    if table is None or g.shared:
         return None
-    alone = sum(1 for s in siblings if s.preset == g.preset) == 1
+    alone = sum(1 for s in siblings if s.preset == g.preset and not s.shared) == 1
     return table.row(g.preset) if alone or g.at_paper_defaults(SWEEP_KEYS) else None
 
 

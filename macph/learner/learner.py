@@ -398,14 +398,23 @@ class Learner:
         """``[R]`` bool: every loss and every online parameter of the run is finite.
 
         Targets and Adam moments are only ever mixed from online parameters and their gradients, so a
-        non-finite value there shows up in the online parameters (or the losses) first. A run's sum
-        of a tensor is finite iff all its elements are (a NaN or inf survives the sum), except that a
-        float32 sum overflows for parameters beyond ~1e33, which is divergence all the same: one sum per
-        tensor instead of an elementwise test (this runs on every update).
+        non-finite value there shows up in the online parameters (or the losses) first. This runs on
+        every update, so it first tests one sum per tensor and run (a NaN or inf survives the sum);
+        only if a sum is not finite, which a float32 overflow of huge finite values can also cause,
+        does it confirm with the elementwise test.
         """
         sums = [x.reshape(-1, self.R, self.N).sum(dim=(0, 2)) for x in losses]  # each [..., R, N]
         sums += [p.detach().reshape(-1, self.R, p[0].numel() * self.L).sum(dim=(0, 2)) for p in self.critic + self.actor]
-        return torch.isfinite(torch.stack(sums)).all(dim=0)
+        ok = torch.isfinite(torch.stack(sums)).all(dim=0)
+        if ok.all():
+            return ok
+        # rare: confirm elementwise, so huge but finite values (an overflowing sum) are not reported
+        ok = torch.ones(self.R, dtype=torch.bool)
+        for x in losses:
+            ok &= torch.isfinite(x).reshape(-1, self.R, self.N).all(dim=2).all(dim=0)
+        for p in self.critic + self.actor:
+            ok &= torch.isfinite(p.detach()).reshape(-1, self.R, p[0].numel() * self.L).all(dim=2).all(dim=0)
+        return ok
 
     # ------------------------------------------------------------------ the update
 

@@ -499,8 +499,9 @@ class Trainer:
                 w.add_scalar(f"train/{key}", float(np.nanmean(arr)), ep)
                 if key == "sigma" and arr.ndim == 3:
                     for r in range(arr.shape[1]):
-                        for i in range(arr.shape[2]):
-                            w.add_scalar(f"apsn/sigma_run{r}_agent{i}", float(arr[-1, r, i]), ep)
+                        for i in range(arr.shape[2]):  # one σ per agent, or one per run (share_params)
+                            tag = f"agent{i}" if arr.shape[2] == self.spec.n_agents else "shared"
+                            w.add_scalar(f"apsn/sigma_run{r}_{tag}", float(arr[-1, r, i]), ep)
         w.flush()
 
     def _finish(self) -> None:

@@ -59,3 +59,8 @@ def test_groups_must_be_one_or_n_and_checkpoints_keep_them():
     again = make_buffer(ReplayConfig(kind="prioritised", capacity=64), R, N, OD, AD, seed=0, groups=1)
     again.load_state_dict(shared.state_dict())
     np.testing.assert_array_equal(again.tree.leaves(len(again)), shared.tree.leaves(len(shared)))
+
+
+def test_groups_must_be_an_int():
+    with pytest.raises(ValueError, match="groups"):
+        make_buffer(ReplayConfig(capacity=8), R, N, OD, AD, seed=0, groups=3.0)

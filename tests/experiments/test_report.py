@@ -279,3 +279,15 @@ def test_write_report_target_and_window_override(tmp_path: Path) -> None:
     assert md.startswith("# Figure 4 only")
     assert "Table 3" not in md and "| 128 | -45.00 | 1.00 | 1.00 |" in md
     assert [f.name for f in files[1:]] == ["figure4.png"]
+
+
+def test_shared_parameter_runs_are_their_own_row_without_a_paper_number(tmp_path: Path) -> None:
+    own = write_record(tmp_path / "own", _config("maddpg", "navigation", 2, 100), _two_runs(np.full(100, -60.0)))
+    shared_cfg = _config("maddpg", "navigation", 2, 100)
+    shared_cfg["learner"] = {**shared_cfg["learner"], "share_params": True}
+    shared = write_record(tmp_path / "shared", shared_cfg, _two_runs(np.full(100, -40.0)))
+    groups = group_records([load_record(own), load_record(shared)])
+    assert sorted((g.algorithm, g.runs) for g in groups) == [("MADDPG", 2), ("MADDPG (shared)", 2)]
+    rows = {r.label: r for r in standard_rows(groups, "navigation")}
+    assert rows["MADDPG"].mean == pytest.approx(-60.0) and rows["MADDPG"].paper == paper.TABLE2.row("MADDPG")
+    assert rows["MADDPG (shared)"].mean == pytest.approx(-40.0) and rows["MADDPG (shared)"].paper is None

@@ -155,3 +155,37 @@ def test_learner_checkpoint_refuses_the_other_sharing_mode():
     sd = own.state_dict()
     del sd["meta"]["agent_groups"]  # a checkpoint written before parameter sharing existed
     own.load_state_dict(sd)
+
+
+@pytest.mark.parametrize("spec", [NAV, COMM], ids=["navigation", "communication"])
+def test_shared_act_maps_every_agent_and_world_through_its_runs_actor(spec):
+    R, N, E = 2, spec.n_agents, 4
+    L = Learner(make_preset("maddpg", batch_size=B, share_params=True, hidden=16), spec, R, seed=1)
+    obs = np.random.default_rng(1).standard_normal((R, E, N, spec.obs_dim)).astype(np.float32)
+    got = L.act(obs, explore=False)
+    assert got.shape == (R, E, N, spec.act_dim)
+    for r in range(R):
+        logits = _mlp(L.actor, r, torch.from_numpy(obs[r]))  # [E, N, act_dim]
+        off, want = 0, []
+        for h in spec.act_heads:
+            want.append(torch.softmax(logits[..., off : off + h], -1))
+            off += h
+        np.testing.assert_allclose(got[r], torch.cat(want, -1).detach().numpy(), rtol=1e-5, atol=1e-6)
+    # one world per run takes the other path through act()
+    np.testing.assert_allclose(L.act(obs[:, 0], explore=False), got[:, 0], rtol=1e-5, atol=1e-6)
+
+
+def test_a_per_agent_learner_refuses_a_shared_buffer():
+    L = Learner(make_preset("maddpg", batch_size=B), NAV, 2, seed=0)
+    with pytest.raises(ValueError, match="agent group"):
+        L.update(SharedFake(_shared_batch(NAV, 2)), 0.4)
+
+
+def test_huge_but_finite_parameters_are_not_reported_non_finite():
+    L = Learner(make_preset("maddpg", batch_size=B), NAV, 2, seed=0)
+    with torch.no_grad():
+        L.critic[0][1].fill_(3e38)  # run 0, agent 1: every element finite, their sum overflows
+        assert not torch.isfinite(L.critic[0][1].sum())
+        assert L._finite_per_run().tolist() == [True, True]
+        L.critic[0][4, 0, 0] = float("nan")  # run 1, agent 1
+        assert L._finite_per_run().tolist() == [True, False]
