@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-__all__ = ["ReplayConfig", "ReplayKind"]
+__all__ = ["ReplayConfig", "ReplayKind", "WeightNorm"]
 
 ReplayKind = Literal["uniform", "prioritised", "composite"]
+WeightNorm = Literal["batch", "buffer"]
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,13 @@ class ReplayConfig:
     (see ``beta_at``) and passes the current value to ``sample``."""
     eps: float = 1e-6
     """Added to |TD error| so no transition's priority is ever zero: p_i = |delta_i| + eps."""
+    weight_norm: WeightNorm = "batch"
+    """What the IS weights w = (len·P)^-beta are divided by: ``batch`` = the largest weight in the
+    (run, agent)'s batch (the design's choice, Schaul et al.'s text), or ``buffer`` = the largest
+    possible weight, (len·P_min)^-beta with P_min over the whole buffer (OpenAI baselines' code). With
+    ``buffer`` the weights are smaller, and in a composite batch the recent part (weight 1) counts
+    relatively more. ``buffer`` scans every stored priority per sample (≈ 1 ms per 1e5 stored
+    transitions per tree): an option for probes, not for speed."""
 
     def __post_init__(self) -> None:
         kinds = get_args(ReplayKind)
@@ -50,6 +58,8 @@ class ReplayConfig:
             raise ValueError(f"replay.beta0 must be in [0, 1], got {self.beta0}")
         if not self.eps > 0:
             raise ValueError(f"replay.eps must be > 0, got {self.eps}")
+        if self.weight_norm not in get_args(WeightNorm):
+            raise ValueError(f"replay.weight_norm must be 'batch' or 'buffer', got {self.weight_norm!r}")
         if self.kind == "composite" and self.recent >= self.capacity:
             raise ValueError(
                 f"replay.recent must be < replay.capacity for composite replay, "

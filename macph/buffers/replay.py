@@ -333,7 +333,8 @@ class PrioritisedReplay(ReplayBuffer):
     """Proportional prioritised replay (Schaul et al. 2016), one sum-tree per (run, agent group).
 
     Sampling is stratified (baselines): P(i) = p_i^alpha / sum_k p_k^alpha; IS weights
-    w = (len * P)^-beta, normalised by the largest weight in that (run, agent)'s batch. A new
+    w = (len * P)^-beta, normalised by the largest weight in that (run, agent)'s batch
+    (``weight_norm='buffer'``: by the largest possible one, (len * P_min)^-beta, as baselines). A new
     transition's leaf is ``max_p^alpha``, ``max_p`` being the largest priority that tree has seen
     (before the exponent, starting at 1.0). Priorities of new transitions are written lazily, at the
     next ``sample``/``update_priorities``/``state_dict``, in one vectorised tree update: appending
@@ -357,8 +358,12 @@ class PrioritisedReplay(ReplayBuffer):
         alpha: float = 0.6,
         eps: float = 1e-6,
         groups: int | None = None,
+        weight_norm: str = "batch",
     ) -> None:
         super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, groups)
+        if weight_norm not in ("batch", "buffer"):
+            raise ValueError(f"weight_norm must be 'batch' or 'buffer', got {weight_norm!r}")
+        self.weight_norm = weight_norm
         if not alpha >= 0:
             raise ValueError(f"alpha must be >= 0, got {alpha}")
         if not eps > 0:
@@ -398,7 +403,11 @@ class PrioritisedReplay(ReplayBuffer):
         slots = self.tree.stratified_sample(k, self._rng, self._size)
         prob = self.tree.get(slots) / self.tree.total()[:, None]
         w = (self._size * prob) ** (-beta)
-        w /= w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
+        if self.weight_norm == "batch":
+            w /= w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
+        else:  # baselines: by the largest possible weight, from the smallest priority stored
+            p_min = self.tree.min() / self.tree.total()
+            w /= ((self._size * p_min) ** (-beta))[:, None]
         return slots, w
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -509,8 +518,10 @@ class CompositeReplay(PrioritisedReplay):
         alpha: float = 0.6,
         eps: float = 1e-6,
         groups: int | None = None,
+        weight_norm: str = "batch",
     ) -> None:
-        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps, groups=groups)
+        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps, groups=groups,
+                         weight_norm=weight_norm)
         if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
             raise ValueError(f"recent must be a positive int, got {recent!r}")
         if recent >= self.capacity:
@@ -571,7 +582,7 @@ def make_buffer(
     if cfg.kind == "uniform":
         return UniformReplay(**common)
     if cfg.kind == "prioritised":
-        return PrioritisedReplay(**common, alpha=cfg.alpha, eps=cfg.eps)
+        return PrioritisedReplay(**common, alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm)
     if cfg.kind == "composite":
-        return CompositeReplay(**common, recent=cfg.recent, alpha=cfg.alpha, eps=cfg.eps)
+        return CompositeReplay(**common, recent=cfg.recent, alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm)
     raise ValueError(f"replay.kind must be one of uniform, prioritised, composite, got {cfg.kind!r}")

@@ -64,3 +64,23 @@ def test_groups_must_be_one_or_n_and_checkpoints_keep_them():
 def test_groups_must_be_an_int():
     with pytest.raises(ValueError, match="groups"):
         make_buffer(ReplayConfig(capacity=8), R, N, OD, AD, seed=0, groups=3.0)
+
+
+@pytest.mark.parametrize("kind", ["prioritised", "composite"])
+def test_buffer_weight_norm_divides_by_the_largest_possible_weight(kind):
+    """Leaves 1, 2, 4, 8 (alpha = 1), beta = 1: P_i = leaf_i / 15 and w_i / max_w = P_min / P_i = 1 / leaf_i."""
+    kw = {"recent": 1} if kind == "composite" else {}
+    cfg = ReplayConfig(kind=kind, capacity=4, alpha=1.0, eps=1e-12, weight_norm="buffer", **kw)
+    buf = make_buffer(cfg, 1, 1, OD, AD, seed=0)
+    for t in range(4):
+        buf.add(np.zeros((1, 1, OD)), np.zeros((1, 1, AD)), np.zeros((1, 1)), np.zeros((1, 1, OD)), np.zeros((1, 1)))
+    buf.update_priorities(torch.arange(4).reshape(1, 1, 4), torch.tensor([[[1.0, 2.0, 4.0, 8.0]]]))
+    b = buf.sample(3, 1.0)
+    k = 1 if kind == "composite" else 0
+    leaf = 2.0 ** b.indices[0, 0, k:].double()
+    torch.testing.assert_close(b.weights[0, 0, k:].double(), 1.0 / leaf, rtol=1e-6, atol=0)
+    batch_norm = make_buffer(ReplayConfig(kind=kind, capacity=4, alpha=1.0, eps=1e-12, **kw), 1, 1, OD, AD, seed=0)
+    batch_norm.load_state_dict(buf.state_dict())
+    assert batch_norm.sample(3, 1.0).weights[0, 0, k:].max() == 1.0  # the design's choice: batch max is 1
+    with pytest.raises(ValueError, match="weight_norm"):
+        ReplayConfig(weight_norm="global")
