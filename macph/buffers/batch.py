@@ -21,6 +21,10 @@ class Batch:
     - ``weights``: ``[R, N, B]`` importance-sampling weights (ones for uniform replay and for
       the recent-transition part of a composite batch)
     - ``indices``: ``[R, N, B]`` int64 storage slots, to hand back to ``update_priorities``
+
+    From a buffer with ``groups = 1`` (parameter sharing) every learning agent's batch is the run's
+    one draw: ``obs``, ``act``, ``next_obs``, ``weights`` and ``indices`` are broadcast views along
+    dim 1 (read ``x[:, 0]``), while ``rew`` and ``done`` hold each agent's own values at those slots.
     """
 
     obs: torch.Tensor
