@@ -160,9 +160,8 @@ def reproduce(
     for name in names:
         protocol = PROTOCOLS[name]
         specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray)
-        if wanted:
-            keep = {str(Path(out) / name / j.name) for j in protocol.jobs if j.preset in wanted or j.name in wanted}
-            specs = [s for s in specs if s.run_dir in keep]
+        if wanted:  # job_specs keeps the protocol's job order
+            specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:
                 continue
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
