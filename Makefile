@@ -1,15 +1,18 @@
-# One-command set-up: each target creates .venv when it is missing.
+# One-command set-up: each target creates .venv when it is missing and installs exactly the lock.
 PY ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
+LOCK := requirements/lock.txt
+# pip-compile's flags: every runtime and test dependency, pinned, with hashes (docs/dependencies.md)
+COMPILE_FLAGS := --quiet --generate-hashes --allow-unsafe --strip-extras --extra test \
+	--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
-.PHONY: demo test test-slow bench clean-venv
+.PHONY: demo test test-slow bench lock parity-mpe2 clean-venv
 
-$(BIN)/macph: pyproject.toml
+$(BIN)/macph: pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
 	touch $(BIN)/macph
 
 demo: $(BIN)/macph
@@ -24,6 +27,21 @@ test-slow: $(BIN)/macph
 bench: $(BIN)/macph
 	$(BIN)/python bench/env_speed.py
 	$(BIN)/python bench/update_speed.py
+
+# Regenerate the lock from pyproject.toml's ranges (newest releases inside them), in its own venv.
+lock:
+	test -d .venv-lock || $(PY) -m venv .venv-lock
+	.venv-lock/bin/pip install -q 'pip-tools>=7.4,<8'
+	.venv-lock/bin/pip-compile --upgrade $(COMPILE_FLAGS)
+
+# The mpe2 parity test against the older mpe2 release (1.1.1) in a venv of its own.
+parity-mpe2: $(BIN)/macph
+	test -d .venv-mpe2-1.1.1 || $(PY) -m venv .venv-mpe2-1.1.1
+	.venv-mpe2-1.1.1/bin/pip install -q --require-hashes --no-deps -r $(LOCK)
+	.venv-mpe2-1.1.1/bin/pip install -q --no-deps 'mpe2==1.1.1'
+	.venv-mpe2-1.1.1/bin/pip install -q --no-deps --no-build-isolation -e .
+	.venv-mpe2-1.1.1/bin/python -c "import importlib.metadata as m; print('mpe2', m.version('mpe2'))"
+	.venv-mpe2-1.1.1/bin/python -m pytest -q -s tests/envs/test_parity_mpe2.py
 
 clean-venv:
 	rm -rf $(VENV)

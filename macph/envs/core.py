@@ -286,9 +286,20 @@ class BatchedWorld(KeepsViews):
         """
         ph = self.physics
         dv = self._dv
-        np.matmul(self._A_dt, move.T[:5].reshape(5, -1), out=dv.reshape(2, -1))
-        if not self._unit_mass:
-            dv *= self._inv_mass
+        if ph.convention == "mpe":
+            np.matmul(self._A_dt, move.T[:5].reshape(5, -1), out=dv.reshape(2, -1))
+            if not self._unit_mass:
+                dv *= self._inv_mass
+        else:
+            # mpe2's own arithmetic and rounding: u = float32(a2 - a1, a4 - a3) (its actions are
+            # float32), then u * sensitivity, / mass, * dt in float64 (docs/design-choices.md §Physics).
+            m = move.T[:5].astype(np.float32, copy=False)  # [5, N, W]
+            np.subtract(m[2], m[1], out=dv[0], dtype=np.float32, casting="unsafe")
+            np.subtract(m[4], m[3], out=dv[1], dtype=np.float32, casting="unsafe")
+            dv *= ph.sensitivity
+            if not self._unit_mass:
+                dv *= self._inv_mass
+            dv *= ph.dt
         if self.P:
             # Soft contact over the precomputed pairs: |F| = c * k * softplus((d_min - d) / k),
             # along pos_a - pos_b; summed per agent through the incidence matrix.

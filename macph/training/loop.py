@@ -38,6 +38,7 @@ from macph.configs import ConfigError, to_dict
 from macph.envs import make_vec_env
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
+from macph.provenance import environment
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
 from macph.training.config import TrainConfig, dump_config, load_config, replace
 
@@ -130,6 +131,7 @@ class Trainer:
         self._stop = False
         self._writer = None
         self.timer: dict[str, float] = dict.fromkeys(TIMED_PHASES, 0.0)
+        self._environment = environment()  # lock digest and installed packages, once per process
         if resume:
             self._restore()
         else:
@@ -206,6 +208,7 @@ class Trainer:
                 "numpy": np.__version__,
                 "python": platform.python_version(),
             },
+            "environment": self._environment,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
         atomic_write_bytes(self.out / "meta.json", json.dumps(meta, indent=2).encode())

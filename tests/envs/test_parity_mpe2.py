@@ -1,4 +1,10 @@
-"""The ``pettingzoo`` convention reproduces Farama mpe2 (continuous actions) step for step."""
+"""The ``pettingzoo`` convention reproduces Farama mpe2 step for step, to 1e-6.
+
+The mpe2 module is picked from what is installed: ``simple_spread_v4`` (mpe2 >= 1.2) or
+``simple_spread_v3`` (mpe2 1.1), and ``simple_reference_v3``. Both releases have the same physics,
+observations and rewards for default arguments; ``make parity-mpe2`` runs this file against mpe2
+1.1.1 in a separate environment (docs/dependencies.md).
+"""
 
 from __future__ import annotations
 
@@ -11,16 +17,43 @@ from macph.envs import make_vec_env
 
 mpe2 = pytest.importorskip("mpe2")
 
-N_EPISODES = 200
+N_EPISODES = 2000
 T = 25
+ATOL = 1e-6
 
 
-def _rollout_mpe2(module, n_episodes: int, act_dim: int, seed: int, **kw):  # noqa: ANN001, ANN003
-    """Run mpe2 for ``n_episodes`` episodes; return its initial states, actions, observations, rewards."""
-    env = module.parallel_env(continuous_actions=True, max_cycles=T, **kw)
+def mpe2_module(base: str):  # noqa: ANN201 - a module
+    """The newest installed mpe2 release of ``base`` (``simple_spread`` -> v4, else v3)."""
+    for version in (4, 3):
+        try:
+            return importlib.import_module(f"mpe2.{base}_v{version}")
+        except ModuleNotFoundError:
+            continue
+    raise AssertionError(f"mpe2 {getattr(mpe2, '__version__', '?')} has neither {base}_v4 nor {base}_v3")
+
+
+def _actions(rng: np.random.Generator, action_type: str, n_act: int, N: int, act_dim: int):  # noqa: ANN202
+    """One episode of actions: (what mpe2 gets per step and agent, our soft vectors [T, N, act_dim])."""
+    if action_type == "continuous":
+        a = rng.uniform(0, 1, (T, N, act_dim)).astype(np.float32)
+        return a, a
+    # Discrete(5) movement, or Discrete(50) = move + 5 * say (mpe2's decoding); ours: one-hot heads.
+    idx = rng.integers(0, n_act, (T, N))
+    ours = np.zeros((T, N, act_dim), dtype=np.float32)
+    ti, ni = np.meshgrid(np.arange(T), np.arange(N), indexing="ij")
+    ours[ti, ni, idx % 5] = 1.0
+    if act_dim > 5:
+        ours[ti, ni, 5 + idx // 5] = 1.0
+    return idx, ours
+
+
+def _rollout_mpe2(module, n_episodes: int, act_dim: int, action_type: str, seed: int, **kw):  # noqa: ANN001, ANN003
+    """Run mpe2 for ``n_episodes`` episodes; return its initial states, our actions, observations, rewards."""
+    env = module.parallel_env(continuous_actions=action_type == "continuous", max_cycles=T, **kw)
     rng = np.random.default_rng(seed)
     names = env.possible_agents
     N = len(names)
+    n_act = env.action_space(names[0]).n if action_type == "discrete" else 0
     starts, acts, obs, rews = [], [], [], []
     for ep in range(n_episodes):
         o, _ = env.reset(seed=1000 + ep)
@@ -35,14 +68,14 @@ def _rollout_mpe2(module, n_episodes: int, act_dim: int, seed: int, **kw):  # no
                 np.stack([o[n] for n in names]),
             )
         )
-        ep_act = rng.uniform(0, 1, (T, N, act_dim)).astype(np.float32)
+        theirs, ours = _actions(rng, action_type, n_act, N, act_dim)
         ep_obs, ep_rew = [], []
         for t in range(T):
-            o, r, term, trunc, _ = env.step({n: ep_act[t, i] for i, n in enumerate(names)})
+            o, r, term, trunc, _ = env.step({n: theirs[t, i] for i, n in enumerate(names)})
             ep_obs.append(np.stack([o[n] for n in names]))
             ep_rew.append(np.array([r[n] for n in names]))
         assert all(trunc.values())
-        acts.append(ep_act)
+        acts.append(ours)
         obs.append(ep_obs)
         rews.append(ep_rew)
     env.close()
@@ -51,18 +84,20 @@ def _rollout_mpe2(module, n_episodes: int, act_dim: int, seed: int, **kw):  # no
 
 
 @pytest.mark.parametrize(
-    "scenario, module_name, act_dim, n_episodes, kw",
+    "scenario, base, act_dim, action_type, n_episodes, kw",
     [
-        ("navigation", "simple_spread_v3", 5, N_EPISODES, {}),
-        ("communication", "simple_reference_v3", 15, N_EPISODES, {}),
-        ("navigation", "simple_spread_v3", 5, 30, {"N": 4}),
+        ("navigation", "simple_spread", 5, "continuous", N_EPISODES, {}),
+        ("navigation", "simple_spread", 5, "discrete", N_EPISODES, {}),
+        ("communication", "simple_reference", 15, "continuous", N_EPISODES, {}),
+        ("communication", "simple_reference", 15, "discrete", N_EPISODES, {}),
+        ("navigation", "simple_spread", 5, "continuous", 200, {"N": 4}),
     ],
 )
 def test_pettingzoo_convention_matches_mpe2(
-    scenario: str, module_name: str, act_dim: int, n_episodes: int, kw: dict
+    scenario: str, base: str, act_dim: int, action_type: str, n_episodes: int, kw: dict
 ) -> None:
-    module = importlib.import_module(f"mpe2.{module_name}")
-    starts, acts, obs, rews = _rollout_mpe2(module, n_episodes, act_dim, seed=7, **kw)
+    module = mpe2_module(base)
+    starts, acts, obs, rews = _rollout_mpe2(module, n_episodes, act_dim, action_type, seed=7, **kw)
     ours_kw = {"n_agents": kw["N"]} if "N" in kw else {}
     env = make_vec_env(scenario, n_episodes, seed=0, convention="pettingzoo", **ours_kw)
     env.reset()
@@ -78,12 +113,21 @@ def test_pettingzoo_convention_matches_mpe2(
         }
     )
     env.set_state(st)
-    np.testing.assert_allclose(env.observe(), np.stack([s[4] for s in starts]), atol=1e-5)
+    np.testing.assert_allclose(env.observe(), np.stack([s[4] for s in starts]), atol=ATOL, rtol=0)
+    worst = 0.0
     for t in range(T):
         o, r, done = env.step(acts[t])
         assert o.dtype == np.float32 and r.dtype == np.float32
-        np.testing.assert_allclose(o, obs[t], atol=1e-5, rtol=0, err_msg=f"obs at step {t}")
-        np.testing.assert_allclose(r, rews[t], atol=1e-5, rtol=0, err_msg=f"reward at step {t}")
+        np.testing.assert_allclose(o, obs[t], atol=ATOL, rtol=0, err_msg=f"obs at step {t}")
+        np.testing.assert_allclose(r, rews[t], atol=ATOL, rtol=0, err_msg=f"reward at step {t}")
+        worst = max(worst, float(np.abs(o - obs[t]).max()))
         assert done == (t == T - 1)
-    # Clipping matches mpe2's ClipOutOfBoundsWrapper: out-of-range actions behave as clipped ones.
     assert np.isfinite(o).all()
+    print(f"mpe2 {module.__name__}: worst observation difference {worst:.2e} over {n_episodes} episodes")
+
+
+def test_module_choice_follows_installed_release() -> None:
+    """v4 where mpe2 ships it (1.2), else v3 (1.1): the test never names a module that is missing."""
+    spread = mpe2_module("simple_spread")
+    has_v4 = importlib.util.find_spec("mpe2.simple_spread_v4") is not None
+    assert spread.__name__.endswith("_v4" if has_v4 else "_v3")
