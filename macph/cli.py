@@ -182,7 +182,7 @@ def report(
 
 @app.command(help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped.")
 def reproduce(
-    target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | all"),
+    target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | all"),
     scale: float = typer.Option(1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."),
     out: Path = typer.Option(Path("results"), help="Folder for the run directories and the report."),
     runs: int = typer.Option(5, help="Runs per configuration (the paper: 5)."),

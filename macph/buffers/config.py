@@ -5,10 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-__all__ = ["ReplayConfig", "ReplayKind", "WeightNorm"]
+__all__ = ["NewPriority", "RecentWeight", "ReplayConfig", "ReplayKind", "WeightNorm"]
 
 ReplayKind = Literal["uniform", "prioritised", "composite"]
 WeightNorm = Literal["batch", "buffer"]
+RecentWeight = Literal["joint", "one", "mean"]
+NewPriority = Literal["running_max", "tree_max"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,24 @@ class ReplayConfig:
     relatively more. ``buffer`` scans every stored priority per sample (≈ 1 ms per 1e5 stored
     transitions per tree): an option for probes, not for speed."""
 
+    recent_weight: RecentWeight = "joint"
+    """IS weight of the recent part T of a composite batch (docs/readings.md, R1): ``joint`` = T's raw
+    weight 1 and D's raw weights (len·P)^-beta are divided together by the largest of them (the
+    design's reading of Eq. 9: every j in B carries a weight normalised within the minibatch);
+    ``one`` = T fixed at 1 beside D's weights divided by D's own maximum (the first reading; runs
+    recorded before this field existed were trained under it); ``mean`` = T gets the mean of D's
+    normalised weights."""
+    staging: bool = False
+    """Composite only (R3). False: a new transition enters T and D together (the design). True: T is a
+    FIFO in front of D; a transition enters D only when it leaves T, carrying the priority of its last
+    TD error (or the new-entry priority if it never was in a batch), and |D| = len - recent."""
+    priority_clip: float = 0.0
+    """Clip |TD error| at this value before adding eps (R5); 0 = off (the design, PER defaults)."""
+    new_priority: NewPriority = "running_max"
+    """Priority given to a transition entering the sum-tree (R5): ``running_max`` = the largest priority
+    ever seen by that tree (OpenAI baselines), ``tree_max`` = the largest priority stored in it now
+    (Schaul et al.'s max_i p_i; scans the leaves at each flush)."""
+
     def __post_init__(self) -> None:
         kinds = get_args(ReplayKind)
         if self.kind not in kinds:
@@ -52,14 +72,22 @@ class ReplayConfig:
                 raise ValueError(f"replay.{name} must be an int, got {value!r}")
             if value <= 0:
                 raise ValueError(f"replay.{name} must be > 0, got {value}")
-        if not self.alpha >= 0:  # also rejects NaN
-            raise ValueError(f"replay.alpha must be >= 0, got {self.alpha}")
+        if not 0 <= self.alpha < float("inf"):  # also rejects NaN
+            raise ValueError(f"replay.alpha must be a finite number >= 0, got {self.alpha}")
         if not 0 <= self.beta0 <= 1:
             raise ValueError(f"replay.beta0 must be in [0, 1], got {self.beta0}")
         if not self.eps > 0:
             raise ValueError(f"replay.eps must be > 0, got {self.eps}")
         if self.weight_norm not in get_args(WeightNorm):
             raise ValueError(f"replay.weight_norm must be 'batch' or 'buffer', got {self.weight_norm!r}")
+        if self.recent_weight not in get_args(RecentWeight):
+            raise ValueError(f"replay.recent_weight must be one of joint, one, mean, got {self.recent_weight!r}")
+        if not isinstance(self.staging, bool):
+            raise ValueError(f"replay.staging must be a bool, got {self.staging!r}")
+        if not (self.priority_clip >= 0 and self.priority_clip < float("inf")):
+            raise ValueError(f"replay.priority_clip must be a finite number >= 0 (0 = off), got {self.priority_clip}")
+        if self.new_priority not in get_args(NewPriority):
+            raise ValueError(f"replay.new_priority must be 'running_max' or 'tree_max', got {self.new_priority!r}")
         if self.kind == "composite" and self.recent >= self.capacity:
             raise ValueError(
                 f"replay.recent must be < replay.capacity for composite replay, "

@@ -359,11 +359,19 @@ class PrioritisedReplay(ReplayBuffer):
         eps: float = 1e-6,
         groups: int | None = None,
         weight_norm: str = "batch",
+        priority_clip: float = 0.0,
+        new_priority: str = "running_max",
     ) -> None:
         super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, groups)
         if weight_norm not in ("batch", "buffer"):
             raise ValueError(f"weight_norm must be 'batch' or 'buffer', got {weight_norm!r}")
+        if not 0 <= priority_clip < float("inf"):
+            raise ValueError(f"priority_clip must be a finite number >= 0, got {priority_clip}")
+        if new_priority not in ("running_max", "tree_max"):
+            raise ValueError(f"new_priority must be 'running_max' or 'tree_max', got {new_priority!r}")
         self.weight_norm = weight_norm
+        self.priority_clip = float(priority_clip)
+        self.new_priority = new_priority
         if not alpha >= 0:
             raise ValueError(f"alpha must be >= 0, got {alpha}")
         if not eps > 0:
@@ -393,21 +401,44 @@ class PrioritisedReplay(ReplayBuffer):
         if n == 0:
             return
         slots = (self._ptr - n + np.arange(n, dtype=np.int64)) % self.capacity
-        leaf = self._max_p**self.alpha  # [T]
-        self.tree.update_columns(slots, leaf[:, None])
+        self.tree.update_columns(slots, self._new_leaf()[:, None])
         self._pending = 0
+
+    def _new_leaf(self) -> np.ndarray:
+        """Leaf ``p^alpha`` ``[T]`` of a transition entering the trees (``new_priority``, read here only)."""
+        if self.new_priority == "running_max":
+            return self._max_p**self.alpha
+        filled = self._size - self._pending  # leaves written so far (the pending ones are not yet)
+        if filled <= 0:
+            return self._max_p**self.alpha  # an empty tree: the initial priority, 1
+        return self.tree.leaves(filled).max(axis=1)  # the largest p^alpha stored now
+
+    def _priority(self, td_abs: np.ndarray) -> np.ndarray:
+        """``p = |td| (clipped at priority_clip when > 0) + eps`` (float64)."""
+        td = np.abs(td_abs)
+        if self.priority_clip > 0:
+            td = np.minimum(td, self.priority_clip)
+        return td + self.eps
+
+    def _sample_raw(self, k: int, beta: float, n_main: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """k stratified slots per tree ``[T, k]``, their raw IS weights ``(n·P)^-beta`` ``[T, k]`` and the
+        normaliser ``[T, 1]`` that ``weight_norm`` names (n = ``n_main``, default ``len``)."""
+        self.flush()
+        n = self._size if n_main is None else n_main
+        slots = self.tree.stratified_sample(k, self._rng, self._size)
+        prob = self.tree.get(slots) / self.tree.total()[:, None]
+        w = (n * prob) ** (-beta)
+        if self.weight_norm == "batch":
+            norm = w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
+        else:  # baselines: by the largest possible weight, from the smallest priority stored
+            p_min = self.tree.min() / self.tree.total()
+            norm = ((n * p_min) ** (-beta))[:, None]
+        return slots, w, norm
 
     def _sample_prioritised(self, k: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         """k stratified slots per tree and their normalised IS weights, both ``[T, k]``."""
-        self.flush()
-        slots = self.tree.stratified_sample(k, self._rng, self._size)
-        prob = self.tree.get(slots) / self.tree.total()[:, None]
-        w = (self._size * prob) ** (-beta)
-        if self.weight_norm == "batch":
-            w /= w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
-        else:  # baselines: by the largest possible weight, from the smallest priority stored
-            p_min = self.tree.min() / self.tree.total()
-            w /= ((self._size * p_min) ** (-beta))[:, None]
+        slots, w, norm = self._sample_raw(k, beta)
+        w /= norm
         return slots, w
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -453,7 +484,7 @@ class PrioritisedReplay(ReplayBuffer):
         if idx.shape[-1] == 0:
             return
         self.flush()  # new entries first take the *old* max priority
-        p = (np.abs(td) + self.eps).reshape(self.num_trees, -1)
+        p = self._priority(td).reshape(self.num_trees, -1)
         self.tree.update(idx.reshape(self.num_trees, -1), p**self.alpha)
         self._max_p = np.maximum(self._max_p, p.max(axis=1))
 
@@ -489,19 +520,28 @@ class PrioritisedReplay(ReplayBuffer):
 
 class CompositeReplay(PrioritisedReplay):
     """CERB: each batch is the ``recent`` newest transitions (the transition buffer T) followed by
-    ``B - recent`` prioritised draws from the whole ring (the main buffer D).
+    ``B - recent`` prioritised draws from the main buffer D.
 
-    T needs no storage of its own: it is the newest ``recent`` slots of the ring, which is D. Every
-    new transition is therefore in both, and also gets D's max priority. The recent part of a batch
-    is ordered oldest to newest, is the same for every (run, agent), and has weight 1; the D part is
-    IS weighted as in ``PrioritisedReplay`` (normalised by the D part's max, |D| = ``len``).
-    ``update_priorities`` takes the whole batch and skips its first ``recent`` entries.
+    T needs no storage of its own: it is the newest ``recent`` slots of the ring. Without ``staging``
+    (the design) the ring is also D: every new transition is in both and gets D's new-entry priority.
+    With ``staging`` T is a FIFO in front of D: a slot's leaf stays 0 (never drawn for D) while it is in
+    T, and when it leaves T its leaf becomes the priority of its last TD error in a batch (each T
+    transition is in every batch while it is in T), or the new-entry priority if it never was in one;
+    |D| = ``len - recent``.
 
-    Sampling needs ``len >= batch_size > recent``, so there are always at least ``recent``
-    transitions to fill T; before that ``sample`` raises (the learner only starts after 25,600).
+    The recent part of a batch is ordered oldest to newest and is the same for every (run, agent). Its
+    IS weight is ``recent_weight`` (read in :meth:`_weights` only): ``joint`` = T's raw weight 1 and D's
+    raw weights ``(|D|·P)^-beta`` divided together by the largest of them; ``one`` = 1 beside D's
+    weights divided by D's own maximum; ``mean`` = the mean of D's normalised weights.
+    ``update_priorities`` takes the whole batch; the first ``recent`` entries update only the staged
+    priorities (with ``staging``) and are otherwise skipped.
+
+    Sampling needs ``len >= batch_size > recent`` (with ``staging``, ``len - recent >= 1`` too), so
+    there are always ``recent`` transitions to fill T; before that ``sample`` raises (the learner only
+    starts after 25,600).
 
     Args:
-        recent: |T|. Others as ``PrioritisedReplay``.
+        recent: |T|; recent_weight, staging: as above. Others as ``PrioritisedReplay``.
     """
 
     kind = "composite"
@@ -519,44 +559,111 @@ class CompositeReplay(PrioritisedReplay):
         eps: float = 1e-6,
         groups: int | None = None,
         weight_norm: str = "batch",
+        priority_clip: float = 0.0,
+        new_priority: str = "running_max",
+        recent_weight: str = "joint",
+        staging: bool = False,
     ) -> None:
         super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps, groups=groups,
-                         weight_norm=weight_norm)
+                         weight_norm=weight_norm, priority_clip=priority_clip, new_priority=new_priority)
         if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
             raise ValueError(f"recent must be a positive int, got {recent!r}")
         if recent >= self.capacity:
             raise ValueError(f"recent must be < capacity, got recent={recent}, capacity={self.capacity}")
+        if recent_weight not in ("joint", "one", "mean"):
+            raise ValueError(f"recent_weight must be one of joint, one, mean, got {recent_weight!r}")
+        if not isinstance(staging, (bool, np.bool_)):
+            raise ValueError(f"staging must be a bool, got {staging!r}")
         self.recent = int(recent)
+        self.recent_weight = recent_weight
+        self.staging = bool(staging)
+        self._added = 0  # transitions ever added per run (staging: the FIFO order of T)
+        # staging: the priority (before alpha) each transition in T will carry into D, by add order
+        # modulo recent; NaN = not yet set (takes the new-entry priority on leaving T).
+        self._stage_p = np.full((self.num_trees, self.recent), np.nan)
+
+    def _on_add(self) -> None:
+        super()._on_add()
+        self._added += 1
 
     def _check_batch_size(self, batch_size: int) -> None:
         if batch_size <= self.recent:
             raise ValueError(
                 f"composite replay needs batch_size > recent (|T| = {self.recent}), got batch_size={batch_size}"
             )
+        if self.staging and self._size <= self.recent:
+            raise ValueError(
+                f"staged composite replay needs more than recent={self.recent} transitions (D is empty), "
+                f"holds {self._size}"
+            )
+
+    def flush(self) -> None:
+        """Write the leaves of the transitions added since the last flush (see the class docstring)."""
+        if not self.staging:
+            super().flush()
+            return
+        n = min(self._pending, self.capacity)
+        if n == 0:
+            return
+        k, M = self.recent, self._added
+        new_leaf = self._new_leaf()  # [T], before the new slots are zeroed
+        # transitions that left T during these adds: add order m in [M - n - k, M - k)
+        left = np.arange(max(0, M - n - k), max(0, M - k), dtype=np.int64)
+        left = left[left >= M - self.capacity]  # (slots overwritten again in this flush are gone)
+        if left.size:
+            staged = self._stage_p[:, left % k]  # [T, n_left]; NaN for never-staged ones
+            leaves = np.where(np.isnan(staged), new_leaf[:, None], np.nan_to_num(staged) ** self.alpha)
+            never = left >= M - n  # added and left within this flush: never staged
+            leaves[:, never] = new_leaf[:, None]
+            self.tree.update_columns(left % self.capacity, leaves)
+        entered = np.arange(max(M - n, M - k), M, dtype=np.int64)  # the newest, now in T
+        self.tree.update_columns(entered % self.capacity, np.zeros((self.num_trees, 1)))
+        self._stage_p[:, entered % k] = np.nan
+        self._pending = 0
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         k = self.recent
-        d_slots, d_w = self._sample_prioritised(batch_size - k, beta)
+        n_main = self._size - k if self.staging else self._size
+        d_slots, d_raw, norm = self._sample_raw(batch_size - k, beta, n_main)
         recent = (self._ptr - k + np.arange(k, dtype=np.int64)) % self.capacity  # oldest..newest
         T = self.num_trees
         slots = np.concatenate([np.broadcast_to(recent, (T, k)), d_slots], axis=1)
-        w = np.concatenate([np.ones((T, k)), d_w], axis=1)
+        w = self._weights(d_raw, norm, k)
         shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
 
+    def _weights(self, d_raw: np.ndarray, norm: np.ndarray, k: int) -> np.ndarray:
+        """IS weights ``[T, B]`` of a composite batch (the one place ``recent_weight`` is read)."""
+        T = d_raw.shape[0]
+        if self.recent_weight == "joint":  # every j in B normalised together; T's raw weight is 1
+            return np.concatenate([np.ones((T, k)), d_raw], axis=1) / np.maximum(norm, 1.0)
+        d_w = d_raw / norm
+        if self.recent_weight == "one":
+            return np.concatenate([np.ones((T, k)), d_w], axis=1)
+        return np.concatenate([np.broadcast_to(d_w.mean(axis=1, keepdims=True), (T, k)), d_w], axis=1)  # mean
+
     def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
-        """As ``PrioritisedReplay.update_priorities`` for the D part: entries ``[..., recent:]``."""
+        """As ``PrioritisedReplay.update_priorities`` for the D part ``[..., recent:]``; with ``staging`` the
+        recent part ``[..., :recent]`` sets the priorities its transitions will carry into D."""
         idx, td = self._check_priority_args(indices, td_abs)
-        if idx.shape[-1] <= self.recent:
+        k = self.recent
+        if idx.shape[-1] <= k:
             raise ValueError(
-                f"update_priorities: composite batches are longer than recent={self.recent} "
-                f"(the first {self.recent} entries are the recent part), got B={idx.shape[-1]}"
+                f"update_priorities: composite batches are longer than recent={k} "
+                f"(the first {k} entries are the recent part), got B={idx.shape[-1]}"
             )
-        self._apply_priorities(idx[..., self.recent :], td[..., self.recent :])
+        if self.staging:
+            self.flush()
+            p = self._priority(td[..., :k]).reshape(self.num_trees, k)  # oldest..newest of T
+            order = (self._added - k + np.arange(k)) % k
+            self._stage_p[:, order] = p
+        self._apply_priorities(idx[..., k:], td[..., k:])
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
         state["recent"] = self.recent
+        state["added"] = self._added
+        state["stage_p"] = torch.from_numpy(self._stage_p.copy())
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -566,6 +673,9 @@ class CompositeReplay(PrioritisedReplay):
                 f"this buffer has {self.recent!r}"
             )
         super().load_state_dict(state)
+        self._added = int(state.get("added", self._size))
+        if "stage_p" in state:
+            self._stage_p = _to_numpy(state["stage_p"]).astype(np.float64).copy()
 
 
 def make_buffer(
@@ -581,8 +691,10 @@ def make_buffer(
     )
     if cfg.kind == "uniform":
         return UniformReplay(**common)
+    per = dict(alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm, priority_clip=cfg.priority_clip,
+               new_priority=cfg.new_priority)
     if cfg.kind == "prioritised":
-        return PrioritisedReplay(**common, alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm)
+        return PrioritisedReplay(**common, **per)
     if cfg.kind == "composite":
-        return CompositeReplay(**common, recent=cfg.recent, alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm)
+        return CompositeReplay(**common, **per, recent=cfg.recent, recent_weight=cfg.recent_weight, staging=cfg.staging)
     raise ValueError(f"replay.kind must be one of uniform, prioritised, composite, got {cfg.kind!r}")

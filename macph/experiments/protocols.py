@@ -85,6 +85,27 @@ def _fig5() -> Protocol:
     return Protocol("fig5", "Reward over APSN initial x desired std (MACPH)", tuple(jobs), 10)
 
 
+ALTERNATIVE_READINGS: dict[str, dict] = {
+    "recent_weight_one": {"learner.replay.recent_weight": "one"},
+    "recent_weight_mean": {"learner.replay.recent_weight": "mean"},
+    "apsn_softmax_acting": {"learner.apsn.sample": False},
+    "apsn_distance_logits": {"learner.apsn.distance": "logits"},
+    "staging": {"learner.replay.staging": True},
+    "layer_norm": {"learner.apsn.layer_norm": True},
+    "priority_clip1_tree_max": {"learner.replay.priority_clip": 1.0, "learner.replay.new_priority": "tree_max"},
+}
+"""MACPH under each single alternative to the design's readings (docs/readings.md): name -> overrides."""
+
+
+def _readings(scenario: str, episodes: int, window: int, table: str) -> Protocol:
+    jobs = tuple(
+        Job(f"{scenario}-macph-{name}", "macph", scenario, episodes, dict(over))
+        for name, over in ALTERNATIVE_READINGS.items()
+    )
+    return Protocol(f"readings-{scenario}", f"MACPH under each alternative reading, {scenario} ({table}'s protocol)",
+                    jobs, window)
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
@@ -102,6 +123,8 @@ PROTOCOLS: dict[str, Protocol] = {
     ),
     "fig4": _fig4(),
     "fig5": _fig5(),
+    "readings-navigation": _readings("navigation", 60_000, 40, "Table 2"),
+    "readings-communication": _readings("communication", 30_000, 20, "Table 3"),
 }
 """Every reproducible target by name."""
 

@@ -73,6 +73,32 @@ SWEEP_KEYS = (RECENT_KEY, SIGMA0_KEY, SIGMA_DES_KEY)
 SHARED_KEY = "learner.share_params"
 """Parameter-shared runs are their own group, labelled "(shared)", with no paper number beside them."""
 _SHORT = {RECENT_KEY: "|T|", SIGMA0_KEY: "σ0", SIGMA_DES_KEY: "σdes"}
+READING_KEYS: dict[str, tuple[Any, Any, str]] = {
+    # dotted key: (the design's value, the value of a record that predates the field, when it is read)
+    "learner.replay.recent_weight": ("joint", "one", "composite"),
+    "learner.replay.staging": (False, False, "composite"),
+    "learner.replay.weight_norm": ("batch", "batch", "prioritised"),
+    "learner.replay.priority_clip": (0.0, 0.0, "prioritised"),
+    "learner.replay.new_priority": ("running_max", "running_max", "prioritised"),
+    "learner.apsn.sample": (True, False, "param_noise"),
+    "learner.apsn.distance": ("softmax", "softmax", "param_noise"),
+    "learner.apsn.layer_norm": (False, False, "always"),
+}
+"""The readings of docs/readings.md: a group whose run used another value than the design's is its own
+row, labelled with the differences, and gets no paper number beside it."""
+
+
+def record_readings(rec: RunRecord) -> tuple[tuple[str, Any], ...]:
+    """``(short key, value)`` for every reading in which ``rec`` differs from the design's."""
+    kind = rec.get("learner.replay.kind")
+    active = {"composite": kind == "composite", "prioritised": kind in ("prioritised", "composite"),
+              "param_noise": rec.get("learner.exploration") == "param_noise", "always": True}
+    out = []
+    for key, (design, legacy, when) in READING_KEYS.items():
+        value = rec.get(key, legacy)
+        if active[when] and value != design:
+            out.append((key.removeprefix("learner."), value))
+    return tuple(out)
 _PAPER_DEFAULTS = {
     RECENT_KEY: paper.DEFAULT_RECENT,
     SIGMA0_KEY: paper.DEFAULT_SIGMA0,
@@ -101,10 +127,14 @@ class Group:
     records: tuple[RunRecord, ...]
     shared: bool = False
     """``learner.share_params``: one network per run for all agents (not one of the paper's algorithms)."""
+    readings: tuple[tuple[str, Any], ...] = ()
+    """Readings in which the runs differ from the design's (:func:`record_readings`)."""
 
     @property
     def algorithm(self) -> str:
         name = paper.paper_name(self.preset)
+        if self.readings:
+            name += " [" + ", ".join(f"{k}={v}" for k, v in self.readings) + "]"
         return f"{name} (shared)" if self.shared else name
 
     @property
@@ -156,10 +186,11 @@ def group_records(
         sweep = tuple((k, rec.get(k)) for k in SWEEP_KEYS if rec.get(k) is not None)
         exp = target if target is not None else rec.config.get("experiment")
         shared = bool(rec.get(SHARED_KEY))
-        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp, shared)
+        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp, shared,
+               record_readings(rec))
         buckets.setdefault(key, []).append(rec)
     groups = []
-    for (scenario, preset, sweep, cps, every, fine, exp, shared), recs in buckets.items():
+    for (scenario, preset, sweep, cps, every, fine, exp, shared, readings), recs in buckets.items():
         n = min(r.episodes_done for r in recs)
         groups.append(
             Group(
@@ -175,6 +206,7 @@ def group_records(
                 returns=np.concatenate([np.asarray(r.returns[:, :n], dtype=np.float64) for r in recs]),
                 records=tuple(recs),
                 shared=shared,
+                readings=readings,
             )
         )
     return groups
@@ -219,7 +251,7 @@ def _figure_window(g: Group) -> int:
 
 def _row_label(g: Group, siblings: Sequence[Group]) -> str:
     # Name the sweep values only when the preset appears more than once in this table.
-    if sum(1 for s in siblings if s.preset == g.preset and s.shared == g.shared) > 1 and g.sweep:
+    if sum(1 for s in siblings if s.preset == g.preset and s.shared == g.shared and s.readings == g.readings) > 1 and g.sweep:
         return f"{g.algorithm} ({g.sweep_label()})"
     return g.algorithm
 
@@ -227,9 +259,9 @@ def _row_label(g: Group, siblings: Sequence[Group]) -> str:
 def _paper_ref(table: Any, g: Group, siblings: Sequence[Group]) -> Any:
     """The paper's row for ``g``: when the preset has one group here, or this group sits at the
     paper's chosen |T|, σ_0, σ_des (so a sweep's other points get no paper number beside them)."""
-    if table is None or g.shared:
+    if table is None or g.shared or g.readings:
         return None
-    alone = sum(1 for s in siblings if s.preset == g.preset and not s.shared) == 1
+    alone = sum(1 for s in siblings if s.preset == g.preset and not s.shared and not s.readings) == 1
     return table.row(g.preset) if alone or g.at_paper_defaults(SWEEP_KEYS) else None
 
 

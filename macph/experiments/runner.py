@@ -15,6 +15,11 @@ from typing import Iterable
 from macph.experiments.protocols import PROTOCOLS, Job, Protocol, get_protocol
 
 
+GREEDY_EVAL_EPISODES = 10
+"""Noise-free evaluation episodes per evaluation point in every protocol job (logged beside the
+training returns; they never touch the training's worlds or random streams)."""
+
+
 @dataclass(frozen=True)
 class JobSpec:
     """A job resolved at a scale: everything a worker needs (plain data, picklable)."""
@@ -39,7 +44,8 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
         raise ValueError(f"--runs must be > 0, got {runs}")
     episodes = max(2, round(job.episodes * scale))
     eval_every = max(1, round(protocol.eval_every * scale))
-    over = {"runs": runs, "episodes": episodes, "eval_every": eval_every, "seed": seed, **job.overrides}
+    over = {"runs": runs, "episodes": episodes, "eval_every": eval_every, "seed": seed,
+            "greedy_eval_episodes": GREEDY_EVAL_EPISODES, **job.overrides}
     over["checkpoint_every"] = max(eval_every, min(1000, episodes // 10 or 1))
     if job.change_points:
         cps = []
@@ -81,7 +87,7 @@ def job_status(run_dir: Path) -> str:
 def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     """Train one job to completion (skip if done, resume if partial); returns (run_dir, status)."""
     from macph.training import resolve_train_config, run_training
-    from macph.training.config import load_config
+    from macph.training.config import load_config, training_identity
 
     if threads:
         import torch
@@ -92,9 +98,9 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     status = job_status(run_dir)
     if status != "new":
         saved = load_config(run_dir / "config.yaml")
-        if saved != cfg:
+        if training_identity(saved) != training_identity(cfg):  # records-only fields may differ
             raise ValueError(
-                f"{run_dir} holds a run with a different config (another --scale or --runs?); "
+                f"{run_dir} holds a run with a different config (another --scale, --runs or reading?); "
                 f"use another --out or remove it"
             )
     if status == "done":

@@ -53,16 +53,31 @@ class ApsnConfig:
     """Desired action-space distance σ_des: σ grows while the RMS distance d ≤ σ_des, else shrinks (Eq. 14)."""
     alpha: float = 1.01
     """Adaptation factor α_a > 1: σ ← α_a·σ or σ/α_a once per update (Eq. 14)."""
-    sample: bool = False
-    """Act with a Gumbel-softmax sample of the perturbed actor instead of its softmax (False = the design's deterministic acting, Eq. 12)."""
+    sample: bool = True
+    """Act with a Gumbel-softmax sample of the perturbed actor, as MADDPG's actor acts (True, the design's
+    reading R2 in docs/readings.md), or with its deterministic softmax (False, the first reading; runs
+    recorded before this field existed were trained under it)."""
+    distance: Literal["softmax", "logits", "sample"] = "softmax"
+    """APSN's distance d (Eq. 13, R4): RMS over the batch of the difference of clean and perturbed action
+    probabilities (``softmax``, baselines' formula on the policy's output), of their logits (``logits``),
+    or of their Gumbel-softmax samples drawn with the same noise (``sample``, the acted actions)."""
+    layer_norm: bool = False
+    """LayerNorm (no gain or bias) before the activation of every hidden layer of the actor, clean and
+    perturbed alike (Plappert et al.'s advice for parameter noise, R6); False = MADDPG's actor."""
 
     def __post_init__(self) -> None:
         if not self.sigma0 > 0:
             _fail("ApsnConfig", "sigma0", self.sigma0, "> 0")
         if not self.sigma_des > 0:
             _fail("ApsnConfig", "sigma_des", self.sigma_des, "> 0")
-        if not self.alpha > 1:
-            _fail("ApsnConfig", "alpha", self.alpha, "> 1")
+        if not 1 < self.alpha < float("inf"):
+            _fail("ApsnConfig", "alpha", self.alpha, "> 1 and finite")
+        if not isinstance(self.sample, bool):
+            _fail("ApsnConfig", "sample", self.sample, "a bool")
+        if self.distance not in ("softmax", "logits", "sample"):
+            _fail("ApsnConfig", "distance", self.distance, "'softmax', 'logits' or 'sample'")
+        if not isinstance(self.layer_norm, bool):
+            _fail("ApsnConfig", "layer_norm", self.layer_norm, "a bool")
 
 
 @dataclass(frozen=True)
@@ -102,7 +117,7 @@ class LearnerConfig:
     """The target smoothing noise is clipped to ±this before it is added."""
     exploration: Literal["gumbel", "param_noise"] = "gumbel"
     """Behaviour policy: ``gumbel`` = Gumbel-softmax sample of the online actor (MADDPG), ``param_noise``
-    = adaptive parameter-space noise (APSN), a deterministic softmax of a perturbed actor."""
+    = adaptive parameter-space noise (APSN): a perturbed copy of the actor acts (``apsn.sample``)."""
     apsn: ApsnConfig = field(default_factory=ApsnConfig)
     """Adaptive parameter-space noise settings (used when ``exploration == "param_noise"``)."""
     critic_loss: Literal["mse", "huber"] = "mse"

@@ -25,16 +25,23 @@ class GumbelExploration:
     """Act with a soft Gumbel-softmax sample (temperature 1) of the online actor, per action head."""
 
     def __init__(
-        self, heads: Sequence[int], num_runs: int, n_agents: int, generator: torch.Generator, activation: str = "relu"
+        self,
+        heads: Sequence[int],
+        num_runs: int,
+        n_agents: int,
+        generator: torch.Generator,
+        activation: str = "relu",
+        layer_norm: bool = False,
     ) -> None:
         self.heads = tuple(heads)
         self.activation = activation
+        self.layer_norm = layer_norm
         self.R, self.N = num_runs, n_agents
         self.gen = generator
 
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
         """``obs [R·N, rows, obs_dim] -> soft actions [R·N, rows, act_dim]`` (fresh noise every call)."""
-        logits = mlp_forward(params, obs, self.activation)
+        logits = mlp_forward(params, obs, self.activation, self.layer_norm)
         u = torch.rand(logits.shape, generator=self.gen)
         return gumbel_softmax(logits, self.heads, u)
 
@@ -59,11 +66,13 @@ class ParamNoiseExploration:
     - Behaviour actor ``θ̃ = θ + ε, ε ~ N(0, σ²I)`` on every weight and bias (Eq. 11), drawn by
       :meth:`reset_noise` at each episode start from the actor *as it is then* and kept fixed for
       the episode, even if the actor is updated meanwhile (baselines' perturbed copy).
-    - Acting is deterministic: per-head softmax of the perturbed logits (Eq. 12).
+    - Acting (``cfg.sample``, read in :meth:`act` only): a Gumbel-softmax sample of the perturbed
+      logits, as MADDPG's actor acts (the design), or their per-head softmax (Eq. 12, the first reading).
     - :meth:`adapt` (once per update): a *separate, fresh* perturbation at the current σ (baselines'
-      "adaptive_param_noise_actor"); ``d = sqrt(mean over batch and action dims of (softmax(clean) −
-      softmax(perturbed))²)`` (Eq. 13 as an RMS distance of action probabilities, as baselines' formula);
-      then σ ← α·σ if d ≤ σ_des else σ/α (Eq. 14).
+      "adaptive_param_noise_actor"); ``d = sqrt(mean over batch and action dims of (x(clean) −
+      x(perturbed))²)`` with x = softmax (the default; baselines' formula), the logits, or a
+      Gumbel-softmax sample drawn with the same noise for both (``cfg.distance``, read in
+      :meth:`distance` only); then σ ← α·σ if d ≤ σ_des else σ/α (Eq. 14).
     """
 
     def __init__(
@@ -78,6 +87,7 @@ class ParamNoiseExploration:
     ) -> None:
         self.heads = tuple(heads)
         self.activation = activation
+        self.layer_norm = cfg.layer_norm
         self.R, self.N = num_runs, n_agents
         self.gen = generator
         self.cfg = cfg
@@ -104,14 +114,14 @@ class ParamNoiseExploration:
 
         Deterministic by default; with ``ApsnConfig.sample`` a Gumbel-softmax sample of the perturbed
         logits, so the replayed actions have the same kind of distribution as the actor update's."""
-        logits = mlp_forward(self.perturbed, obs, self.activation)
+        logits = mlp_forward(self.perturbed, obs, self.activation, self.layer_norm)
         if self.cfg.sample:
             return gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
         return head_softmax(logits, self.heads)
 
     @torch.no_grad()
     def distance(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> Tensor:
-        """RMS action-probability distance ``d [R, N]`` between the clean actor and a fresh perturbation.
+        """RMS distance ``d [R, N]`` between the clean actor and a fresh perturbation (``cfg.distance``).
 
         ``obs [R·N, B, obs_dim]`` are each (run, agent)'s own observations from the update's batch;
         ``clean_logits`` (same rows) may be passed to reuse the actor loss's forward pass.
@@ -119,8 +129,15 @@ class ParamNoiseExploration:
         fresh = [torch.empty_like(p) for p in params]
         self._perturb_into(params, fresh)
         if clean_logits is None:
-            clean_logits = mlp_forward([p.detach() for p in params], obs, self.activation)
-        diff = head_softmax(clean_logits.detach(), self.heads) - head_softmax(mlp_forward(fresh, obs, self.activation), self.heads)
+            clean_logits = mlp_forward([p.detach() for p in params], obs, self.activation, self.layer_norm)
+        clean, noisy = clean_logits.detach(), mlp_forward(fresh, obs, self.activation, self.layer_norm)
+        if self.cfg.distance == "softmax":
+            diff = head_softmax(clean, self.heads) - head_softmax(noisy, self.heads)
+        elif self.cfg.distance == "logits":
+            diff = clean - noisy
+        else:  # "sample": the acted actions, one Gumbel noise for both
+            u = torch.rand(clean.shape, generator=self.gen)
+            diff = gumbel_softmax(clean, self.heads, u) - gumbel_softmax(noisy, self.heads, u)
         return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
 
     @torch.no_grad()
@@ -159,7 +176,7 @@ def make_exploration(
 ) -> GumbelExploration | ParamNoiseExploration:
     """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch)."""
     if cfg.exploration == "gumbel":
-        return GumbelExploration(heads, num_runs, n_agents, generator, cfg.activation)
+        return GumbelExploration(heads, num_runs, n_agents, generator, cfg.activation, cfg.apsn.layer_norm)
     if cfg.exploration == "param_noise":
         return ParamNoiseExploration(heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation)
     raise ValueError(f"LearnerConfig.exploration must be 'gumbel' or 'param_noise', got {cfg.exploration!r}")

@@ -342,7 +342,7 @@ class Learner:
         if explore:
             a = self.exploration.act(self._actor_view, x)
         else:
-            a = head_softmax(mlp_forward(self._actor_view, x, self.cfg.activation), self.heads)
+            a = head_softmax(mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads)
         if E == 1:
             return a.reshape(R, *lead, N, self.ad).numpy()
         return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().numpy()
@@ -380,7 +380,7 @@ class Learner:
         cfg = self.cfg
 
         def target_policy(x: Tensor) -> Tensor:
-            logits = mlp_forward(self.actor_target, x, cfg.activation)
+            logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm)
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
 
@@ -465,7 +465,7 @@ class Learner:
         own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
         do_actor = self.n_updates % cfg.policy_delay == 0
         if do_actor:
-            logits = mlp_forward(self.actor, own_obs, cfg.activation)
+            logits = mlp_forward(self.actor, own_obs, cfg.activation, cfg.apsn.layer_norm)
             stats.update(self.exploration.adapt(self.actor, own_obs, logits))
             a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads

@@ -102,7 +102,9 @@ def _bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
     return _ACTIVATIONS[activation](z.add_(b))
 
 
-def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activation: str = "relu") -> Tensor:
+def mlp_forward(
+    params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activation: str = "relu", layer_norm: bool = False
+) -> Tensor:
     """Forward pass of G stacked MLPs: ``x [G, rows, fan_in] -> [G, rows, out]``.
 
     ``x`` may also be a sequence of parts ``[G, rows, d_k]`` with ``Σ d_k = fan_in`` (e.g. a critic's
@@ -120,6 +122,8 @@ def mlp_forward(params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activati
     if activation not in _ACTIVATIONS:
         raise ValueError(f"mlp_forward: activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
+    if layer_norm:
+        return _mlp_forward_layer_norm(parts, params, activation)
     rows = parts[0].shape[1]
     if rows >= 2 * _CHUNK_ROWS and not (
         torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))
@@ -170,6 +174,23 @@ def _mlp_forward(parts: Sequence[Tensor], params: Sequence[Tensor], activation: 
             h = torch.bmm(h, W).add_(b)
         else:
             h = _bias_act(torch.bmm(h, W), b, activation)
+    return h
+
+
+def _mlp_forward_layer_norm(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str) -> Tensor:
+    """The plain forward pass with LayerNorm (no gain or bias) before every hidden activation:
+    ``h = act(LN(h W + b))`` (baselines' DDPG models with ``layer_norm=True``); the output layer is linear."""
+    n = len(params) // 2
+    W0, off, h = params[0], 0, params[1]
+    for part in parts:
+        h = h + torch.bmm(part, W0[:, off : off + part.shape[-1]])
+        off += part.shape[-1]
+    if off != W0.shape[1]:
+        raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
+    act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
+    for l in range(1, n):
+        h = act(torch.nn.functional.layer_norm(h, h.shape[-1:]))
+        h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
     return h
 
 

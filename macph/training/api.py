@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +55,10 @@ def run_training(
         cfg_path = run_dir / "config.yaml"
         if not cfg_path.exists():
             raise RunDirError(f"--resume: {run_dir} holds no run (no config.yaml)")
-        cfg = load_config(cfg_path)
+        notes: list[str] = []
+        cfg = load_config(cfg_path, notes)
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
         if episodes is not None and episodes != cfg.episodes:
             if episodes < cfg.episodes:
                 raise ConfigError(f"--episodes {episodes} is below the run's {cfg.episodes}; a resume only extends")

@@ -169,13 +169,75 @@ def build_config(
     return from_dict(TrainConfig, data)
 
 
-def load_config(path: str | Path) -> TrainConfig:
-    """Read a run's ``config.yaml`` back into a :class:`TrainConfig`."""
+LEGACY_READINGS = {("replay", "recent_weight"): "one", ("apsn", "sample"): False}
+"""Readings whose default changed (docs/readings.md R1, R2): a run record without the field was
+trained under the value given here, which is what loading it restores."""
+
+
+def legacy_readings(data: dict) -> dict[str, object]:
+    """Fill, in place, the readings a saved config predates (:data:`LEGACY_READINGS`); returns
+    ``{dotted field: value}`` for each one filled (empty for records written since)."""
+    learner = data.get("learner")
+    filled: dict[str, object] = {}
+    if not isinstance(learner, dict):
+        return filled
+    for (section, name), value in LEGACY_READINGS.items():
+        sub = learner.get(section)
+        if isinstance(sub, dict) and name not in sub:
+            sub[name] = value
+            filled[f"learner.{section}.{name}"] = value
+    return filled
+
+
+def load_config(path: str | Path, notes: list[str] | None = None) -> TrainConfig:
+    """Read a run's ``config.yaml`` back into a :class:`TrainConfig`.
+
+    A record written before a reading's default changed loads with the reading it was trained under
+    (:func:`legacy_readings`); ``notes``, when given, receives one line saying which."""
     data = read_yaml(path)
     if "learner" in data and isinstance(data["learner"], dict):
         data = dict(data)
+        filled = legacy_readings(data)
+        if filled and notes is not None:
+            notes.append(
+                f"{path} predates the current readings; it was trained under "
+                + ", ".join(f"{k}={to_dict(v)}" for k, v in filled.items())
+            )
         data["learner"] = from_dict(LearnerConfig, data["learner"], "learner")
     return from_dict(TrainConfig, data)
+
+
+RECORD_ONLY_FIELDS = ("greedy_eval_episodes", "checkpoint_every", "save_buffers", "threads", "tensorboard")
+"""TrainConfig fields that change what is recorded or how fast, never what is trained."""
+
+
+def training_identity(cfg: TrainConfig) -> dict:
+    """What a run trained, as plain data: the config without :data:`RECORD_ONLY_FIELDS`,
+    ``learner.update_threads`` and the settings that the chosen switches never read (replay readings
+    under uniform replay, the recent part under prioritised replay, APSN under Gumbel exploration).
+    Two configs with equal identities train the same runs, bit for bit."""
+    data = to_dict(cfg)
+    for name in RECORD_ONLY_FIELDS:
+        data.pop(name, None)
+    learner = data["learner"]
+    learner.pop("update_threads", None)
+    replay = learner["replay"]
+    if replay["kind"] == "uniform":
+        learner["replay"] = {"kind": "uniform", "capacity": replay["capacity"]}
+    elif replay["kind"] == "prioritised":
+        for name in ("recent", "recent_weight", "staging"):
+            replay.pop(name, None)
+    if learner["exploration"] != "param_noise":
+        learner["apsn"] = {"layer_norm": learner["apsn"]["layer_norm"]}
+    return data
+
+
+def config_digest(cfg: TrainConfig) -> str:
+    """sha256 of :func:`training_identity` (canonical JSON): a run's identity in a few characters."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(training_identity(cfg), sort_keys=True).encode()).hexdigest()
 
 
 def read_yaml(path: str | Path) -> dict:

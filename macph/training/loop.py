@@ -40,7 +40,7 @@ from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
 from macph.provenance import environment
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
-from macph.training.config import TrainConfig, dump_config, load_config, replace
+from macph.training.config import TrainConfig, config_digest, dump_config, load_config, replace
 
 CHECKPOINT = "checkpoint.pt"
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
@@ -208,6 +208,7 @@ class Trainer:
                 "numpy": np.__version__,
                 "python": platform.python_version(),
             },
+            "config_digest": config_digest(self.cfg),
             "environment": self._environment,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }

@@ -188,7 +188,7 @@ def test_update_priorities_accepts_batch_tensors() -> None:
 
 def test_composite_batch_is_recent_plus_prioritised() -> None:
     R, N, cap, k, B = 2, 3, 50, 8, 20
-    buf = make("composite", R=R, N=N, capacity=cap, recent=k)
+    buf = make("composite", R=R, N=N, capacity=cap, recent=k, recent_weight="one")  # the first reading
     fill(buf, 70)
     # make the D part clearly prioritised: all mass on steps 40 and 41 (slots 40, 41)
     idx = np.broadcast_to(np.arange(cap), (R, N, cap))

@@ -69,7 +69,7 @@ def test_groups_must_be_an_int():
 @pytest.mark.parametrize("kind", ["prioritised", "composite"])
 def test_buffer_weight_norm_divides_by_the_largest_possible_weight(kind):
     """Leaves 1, 2, 4, 8 (alpha = 1), beta = 1: P_i = leaf_i / 15 and w_i / max_w = P_min / P_i = 1 / leaf_i."""
-    kw = {"recent": 1} if kind == "composite" else {}
+    kw = {"recent": 1, "recent_weight": "one"} if kind == "composite" else {}
     cfg = ReplayConfig(kind=kind, capacity=4, alpha=1.0, eps=1e-12, weight_norm="buffer", **kw)
     buf = make_buffer(cfg, 1, 1, OD, AD, seed=0)
     for t in range(4):

@@ -24,7 +24,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _learner(recent: int = 128, sigma0: float = 0.2, sigma_des: float = 0.1) -> dict[str, Any]:
-    return {"replay": {"kind": "composite", "recent": recent}, "apsn": {"sigma0": sigma0, "sigma_des": sigma_des}}
+    return {"replay": {"kind": "composite", "recent": recent, "recent_weight": "joint"},
+            "exploration": "param_noise", "apsn": {"sigma0": sigma0, "sigma_des": sigma_des, "sample": True}}
 
 
 def _config(preset: str, scenario: str, runs: int, episodes: int, **extra: Any) -> dict[str, Any]:
@@ -291,3 +292,18 @@ def test_shared_parameter_runs_are_their_own_row_without_a_paper_number(tmp_path
     rows = {r.label: r for r in standard_rows(groups, "navigation")}
     assert rows["MADDPG"].mean == pytest.approx(-60.0) and rows["MADDPG"].paper == paper.TABLE2.row("MADDPG")
     assert rows["MADDPG (shared)"].mean == pytest.approx(-40.0) and rows["MADDPG (shared)"].paper is None
+
+
+def test_runs_under_other_readings_are_their_own_rows(tmp_path) -> None:
+    """A record without recent_weight predates the field: it was trained under 'one' and is labelled so."""
+    from macph.experiments.records import write_record
+
+    rng = np.random.default_rng(0)
+    new = _config("macph", "navigation", 2, 40, learner=_learner())
+    old = _config("macph", "navigation", 2, 40, learner={"replay": {"kind": "composite", "recent": 128},
+                                                          "exploration": "param_noise", "apsn": {"sigma0": 0.2}})
+    write_record(tmp_path / "new", new, rng.normal(size=(2, 40)))
+    write_record(tmp_path / "old", old, rng.normal(size=(2, 40)))
+    groups = group_records([load_record(tmp_path / "new"), load_record(tmp_path / "old")])
+    labels = sorted(g.algorithm for g in groups)
+    assert labels == ["MACPH", "MACPH [replay.recent_weight=one, apsn.sample=False]"]

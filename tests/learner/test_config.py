@@ -52,7 +52,7 @@ def test_learner_config_validation(kwargs, pattern):
     [
         ({"sigma0": 0.0}, r"ApsnConfig\.sigma0 must be > 0, got 0\.0"),
         ({"sigma_des": -1.0}, r"ApsnConfig\.sigma_des must be > 0"),
-        ({"alpha": 1.0}, r"ApsnConfig\.alpha must be > 1, got 1\.0"),
+        ({"alpha": 1.0}, r"ApsnConfig\.alpha must be > 1 and finite, got 1\.0"),
     ],
 )
 def test_apsn_config_validation(kwargs, pattern):

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from macph.learner import Learner, make_preset
+from macph.learner.networks import mlp_forward
 
 from .conftest import NAV, FakeBuffer, random_batch
 
@@ -59,7 +60,7 @@ def test_distance_is_rms_of_probability_difference():
 
 
 def test_perturbation_fixed_within_episode_and_resampled_on_reset(spec):
-    L = Learner(make_preset("map"), spec, 2, 0)
+    L = Learner(make_preset("map", apsn={"sample": False}), spec, 2, 0)  # the deterministic reading
     obs = _obs(spec, 2, E=(3,))
     a1, a2 = L.act(obs), L.act(obs)
     assert np.array_equal(a1, a2)  # deterministic, same perturbation
@@ -89,7 +90,7 @@ def test_perturbation_never_touches_learning_networks(spec):
 
 def test_behaviour_actor_is_a_snapshot_within_the_episode():
     """An update mid-episode changes the actor but not the behaviour actor (baselines' perturbed copy)."""
-    L = Learner(make_preset("map", batch_size=16), NAV, 1, 0)
+    L = Learner(make_preset("map", batch_size=16, apsn={"sample": False}), NAV, 1, 0)
     obs = _obs(NAV, 1)
     before = L.act(obs)
     L.update(FakeBuffer(random_batch(NAV, 1, 16)), 0.4)
@@ -131,9 +132,9 @@ def test_act_accepts_read_only_and_float64_obs_and_returns_fresh_arrays():
 
 @pytest.mark.parametrize("name", ["maddpg", "map"])
 def test_act_over_worlds_matches_act_per_world(name, spec):
-    L = Learner(make_preset(name), spec, 2, 0)
+    L = Learner(make_preset(name, **({"apsn": {"sample": False}} if name == "map" else {})), spec, 2, 0)
     obs = _obs(spec, 2, E=(3,))
-    explore = name == "map"  # APSN acting is deterministic, so it can be compared too
+    explore = name == "map"  # APSN's softmax acting is deterministic, so it can be compared too
     batched = L.act(obs, explore=explore)
     for w in range(3):
         assert np.allclose(batched[:, w], L.act(np.ascontiguousarray(obs[:, w]), explore=explore), atol=1e-6)
@@ -144,11 +145,55 @@ def test_apsn_sample_switch_acts_stochastically_on_the_perturbed_actor():
 
     spec = EnvSpec(n_agents=2, obs_dim=21, act_heads=(5, 10))
     obs = np.random.default_rng(0).random((3, 2, 21), dtype=np.float32)
-    det = Learner(make_preset("map", hidden=8), spec, num_runs=3, seed=0)
-    np.testing.assert_array_equal(det.act(obs), det.act(obs))  # the design's default: deterministic
-    sto = Learner(make_preset("map", hidden=8, apsn={"sample": True}), spec, num_runs=3, seed=0)
+    det = Learner(make_preset("map", hidden=8, apsn={"sample": False}), spec, num_runs=3, seed=0)
+    np.testing.assert_array_equal(det.act(obs), det.act(obs))  # the first reading: deterministic
+    sto = Learner(make_preset("map", hidden=8), spec, num_runs=3, seed=0)  # the design's default: sampled
+    assert sto.cfg.apsn.sample
     a1, a2 = sto.act(obs), sto.act(obs)
     assert not np.array_equal(a1, a2)
     for a in (a1, a2):  # still one soft vector per head
         np.testing.assert_allclose(a[..., :5].sum(-1), 1.0, rtol=1e-5)
         np.testing.assert_allclose(a[..., 5:].sum(-1), 1.0, rtol=1e-5)
+
+
+@pytest.mark.parametrize("distance", ["softmax", "logits", "sample"])
+def test_apsn_distance_readings(distance):
+    """d for each reading, recomputed by hand from the same fresh perturbation (and Gumbel noise)."""
+    from macph.learner.losses import gumbel_softmax
+
+    L = Learner(make_preset("map", apsn={"distance": distance}), NAV, 1, 0)
+    obs = torch.randn(3, 16, NAV.obs_dim)
+    state = L.gen.get_state()
+    d = L.exploration.distance(L.actor, obs)
+    L.gen.set_state(state)
+    fresh = [torch.empty_like(p) for p in L.actor]
+    L.exploration._perturb_into(L.actor, fresh)
+    clean = mlp_forward([p.detach() for p in L.actor], obs)
+    noisy = mlp_forward(fresh, obs)
+    if distance == "softmax":
+        diff = torch.softmax(clean, -1) - torch.softmax(noisy, -1)
+    elif distance == "logits":
+        diff = clean - noisy
+    else:
+        u = torch.rand(clean.shape, generator=L.gen)
+        diff = gumbel_softmax(clean, (5,), u) - gumbel_softmax(noisy, (5,), u)
+    torch.testing.assert_close(d, diff.square().mean(dim=(1, 2)).sqrt().reshape(1, 3))
+    with pytest.raises(ValueError, match="distance"):
+        make_preset("map", apsn={"distance": "kl"})
+
+
+def test_layer_norm_actor_normalises_every_hidden_layer():
+    """h = relu(LN(x W0 + b0)); out = LN-free linear layer: recomputed with torch.nn.functional."""
+    L = Learner(make_preset("map", batch_size=16, apsn={"layer_norm": True}), NAV, 1, 0)
+    obs = _obs(NAV, 1)
+    x = torch.from_numpy(obs).reshape(3, 1, -1)
+    W0, b0, W1, b1, W2, b2 = [p.detach() for p in L.actor]
+    ln = torch.nn.functional.layer_norm
+    h = torch.relu(ln(x @ W0 + b0, (64,)))
+    h = torch.relu(ln(h @ W1 + b1, (64,)))
+    out = torch.softmax(h @ W2 + b2, -1).reshape(1, 3, 5)
+    np.testing.assert_allclose(L.act(obs, explore=False), out.numpy(), atol=1e-6)
+    plain = Learner(make_preset("map"), NAV, 1, 0)
+    assert not np.allclose(plain.act(obs, explore=False), out.numpy(), atol=1e-3)
+    stats = L.update(FakeBuffer(random_batch(NAV, 1, 16)), 0.4)  # the update runs through LayerNorm too
+    assert bool(stats["finite"].all())

@@ -281,7 +281,7 @@ def test_apsn_distance_is_rms_of_per_head_softmax_difference():
 
 
 def test_apsn_acting_is_deterministic_softmax_of_perturbed_actor_within_episode():
-    L = _learner("macph", COMM, R=2)
+    L = _learner("macph", COMM, R=2, apsn={"sample": False})  # the first reading
     obs = np.random.default_rng(0).standard_normal((2, 2, COMM.obs_dim)).astype(np.float32)
     L.reset_noise()
     a1, a2 = L.act(obs), L.act(obs)
