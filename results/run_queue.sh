@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Train protocol jobs one after another and commit each finished job's records at once.
+# Usage: results/run_queue.sh TARGET:JOB [TARGET:JOB ...]   (e.g. table2:macph readings-navigation:navigation-macph-staging)
+# Resumable: a rerun skips finished jobs and resumes interrupted ones (macph reproduce does).
+set -u
+cd "$(dirname "$0")/.."
+for item in "$@"; do
+  target=${item%%:*}; job=${item#*:}
+  echo "$(date +%FT%T) start $target $job"
+  if .venv/bin/macph reproduce "$target" --only "$job" --out results/scale1 --runs 5; then
+    for try in 1 2 3 4 5 6; do
+      git add "results/scale1/$target" && \
+      git commit -q -m "Results: $target $job at the paper's scale (5 runs)" -- "results/scale1/$target" && break
+      sleep 7
+    done
+    echo "$(date +%FT%T) done $target $job"
+  else
+    echo "$(date +%FT%T) FAILED $target $job"
+  fi
+done
