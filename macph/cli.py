@@ -180,6 +180,28 @@ def report(
         typer.echo(str(f))
 
 
+@app.command(help="Compare two finished runs (or configurations): both means with 95% CIs, the difference with its CI, Welch's p and the verdict of 'A above B'.")
+def compare(
+    run_a: Path = typer.Argument(..., help="Run directory A."),
+    run_b: Path = typer.Argument(..., help="Run directory B (same scenario and protocol)."),
+    window: Optional[int] = typer.Option(None, help="Evaluation points in the final window M (default: the paper's, 40 navigation / 20 communication)."),
+    reps: int = typer.Option(2000, help="Bootstrap resamples."),
+) -> None:
+    try:
+        from macph.experiments.compare import compare_scores, format_comparison, load_scores
+
+        if reps < 100:
+            raise ValueError(f"--reps must be >= 100, got {reps}")
+        rec_a, a = load_scores(run_a, window)
+        rec_b, b = load_scores(run_b, window)
+        if rec_a.scenario != rec_b.scenario:
+            raise ValueError(f"{run_a} is {rec_a.scenario} and {run_b} is {rec_b.scenario}: not comparable")
+        text = format_comparison(str(run_a), str(run_b), compare_scores(a, b, reps))
+    except _user_errors() as exc:
+        _fail(str(exc))
+    typer.echo(text)
+
+
 @app.command(help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped.")
 def reproduce(
     target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | all"),

@@ -1,0 +1,79 @@
+"""Compare two configurations' runs: per-run scores, the CI of the difference, Welch's p, a verdict.
+
+A run's *score* is what the paper's tables report per configuration, taken per run: the final-window
+mean (the last M evaluation points of ``eval_every`` episodes; M = 40 navigation, 20 communication) for
+standard scenarios, each stage's window mean (the last M·eval_every episodes of the stage) for the
+non-stationary ones. ``macph compare DIR_A DIR_B`` prints, per score, both means with their 95 % CIs,
+the difference with its CI, Welch's p and the verdict of the claim "A above B" (higher return is
+better; :mod:`macph.metrics.intervals`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from macph.experiments import paper
+from macph.experiments.records import RunRecord, load_record
+from macph.metrics import eval_points, stage_bounds
+from macph.metrics.intervals import Comparison, compare
+
+__all__ = ["run_scores", "record_scores", "load_scores", "compare_scores", "format_comparison"]
+
+
+def run_scores(
+    returns: np.ndarray, eval_every: int, window: int, change_points: Sequence[int] = ()
+) -> dict[str, np.ndarray]:
+    """Per-run scores ``{name: [R]}`` of a ``[R, episodes]`` return array (module docstring)."""
+    arr = np.asarray(returns, dtype=np.float64)
+    if not change_points:
+        pts = eval_points(arr, eval_every)
+        if pts.shape[1] < window:
+            raise ValueError(f"the runs hold {pts.shape[1]} evaluation points, fewer than the window M = {window}")
+        return {"final": pts[:, -window:].mean(axis=1)}
+    out = {}
+    span = window * eval_every
+    for k, (start, stop) in enumerate(stage_bounds(change_points, arr.shape[1])):
+        if stop - start < span:
+            raise ValueError(f"stage {k + 1} [{start}, {stop}) is shorter than its window of {span} episodes")
+        out[f"stage {k + 1}"] = arr[:, stop - span : stop].mean(axis=1)
+    return out
+
+
+def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.ndarray]:
+    """:func:`run_scores` of a finished run record (M from the paper's windows unless given)."""
+    if rec.episodes_done < int(rec.config["episodes"]):
+        raise ValueError(f"{rec.path}: unfinished ({rec.episodes_done} of {rec.config['episodes']} episodes)")
+    m = window if window is not None else paper.WINDOWS.get(paper.base_scenario(rec.scenario), 40)
+    return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
+
+
+def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunRecord, dict[str, np.ndarray]]:
+    rec = load_record(run_dir)
+    return rec, record_scores(rec, window)
+
+
+def compare_scores(a: dict[str, np.ndarray], b: dict[str, np.ndarray], reps: int = 2000) -> dict[str, Comparison]:
+    """One :class:`~macph.metrics.intervals.Comparison` per score both sides have."""
+    if set(a) != set(b):
+        raise ValueError(f"the runs have different scores ({sorted(a)} against {sorted(b)}): not the same protocol")
+    return {k: compare(a[k], b[k], reps=reps) for k in a}
+
+
+def format_comparison(name_a: str, name_b: str, result: dict[str, Comparison]) -> str:
+    """A Markdown table of :func:`compare_scores`' result."""
+    lines = [
+        f"A = {name_a}",
+        f"B = {name_b}",
+        "",
+        "| score | A mean [95% CI] | B mean [95% CI] | A − B [95% CI] | Welch p | P(A > B) | A above B |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k, c in result.items():
+        lines.append(
+            f"| {k} | {c.a} | {c.b} | {c.difference} | {c.p_value:.3g} | {c.prob_improvement.value:.2f} | {c.verdict} |"
+        )
+    lines += ["", "CIs: stratified bootstrap over runs (rliable), 2,000 resamples; p: Welch's two-sided t-test."]
+    return "\n".join(lines)
