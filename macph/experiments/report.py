@@ -34,6 +34,8 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments import plots
 from macph.experiments.records import RunRecord, load_record
+from macph.experiments.compare import run_scores
+from macph.metrics.intervals import Interval, interval
 from macph.metrics import (
     StageMetrics,
     converged_episode,
@@ -281,6 +283,35 @@ class StandardRow:
     converged_episode: int | None
     paper: paper.PaperRow | None
     note: str = ""
+    ci: Interval | None = None
+    """95 % CI of the mean over runs of the per-run final-window means (rliable bootstrap)."""
+    greedy: float | None = None
+    """Mean greedy (noise-free) return over the final window's evaluation points and runs; None = not logged."""
+
+
+def _ci(scores: np.ndarray) -> Interval | None:
+    return interval(scores) if len(scores) >= 2 and np.all(np.isfinite(scores)) else None
+
+
+def _greedy(g: Group, windows: Sequence[tuple[int, int]]) -> list[float | None]:
+    """Mean greedy return of ``g``'s runs at the evaluation points inside each episode window
+    ``(lo, hi]`` (from each record's ``evals.csv``); None where a record logged none."""
+    import csv
+
+    per_window: list[list[float]] = [[] for _ in windows]
+    for rec in g.records:
+        path = rec.path / "evals.csv"
+        if not path.is_file():
+            return [None] * len(windows)
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        for k, (lo, hi) in enumerate(windows):
+            vals = [float(r["greedy_mean"]) for r in rows
+                    if r.get("greedy_mean") not in (None, "") and lo < int(r["episode"]) <= hi]
+            if not vals:
+                return [None] * len(windows)
+            per_window[k].append(float(np.mean(vals)))
+    return [float(np.mean(v)) if v else None for v in per_window]
 
 
 def standard_rows(groups: Sequence[Group], scenario: str) -> list[StandardRow]:
@@ -297,6 +328,7 @@ def standard_rows(groups: Sequence[Group], scenario: str) -> list[StandardRow]:
             note = "; ".join(filter(None, [note, f"needs M={m} points, has {curve.shape[1]}"]))
             rows.append(StandardRow(_row_label(g, mine), g.algorithm, g.runs, m, None, None, None, ref, note))
             continue
+        n_pts = curve.shape[1]
         rows.append(
             StandardRow(
                 label=_row_label(g, mine),
@@ -308,6 +340,8 @@ def standard_rows(groups: Sequence[Group], scenario: str) -> list[StandardRow]:
                 converged_episode=converged_episode(curve, m, g.eval_every),
                 paper=ref,
                 note=note,
+                ci=_ci(curve[:, -m:].mean(axis=1)),
+                greedy=_greedy(g, [((n_pts - m) * g.eval_every, n_pts * g.eval_every)])[0],
             )
         )
     return rows
@@ -345,6 +379,10 @@ class NonStationaryRow:
     recoveries: tuple[Recovery, ...]
     paper: paper.PaperStageRow | None
     note: str = ""
+    stage_cis: tuple[Interval | None, ...] = ()
+    """Per stage: 95 % CI of the mean over runs of the per-run stage-window means."""
+    stage_greedy: tuple[float | None, ...] = ()
+    """Per stage: mean greedy return over the stage window's evaluation points and runs."""
 
 
 def _recoveries(g: Group, stages: Sequence[StageMetrics], fractions: Sequence[float]) -> list[Recovery]:
@@ -386,8 +424,12 @@ def nonstationary_rows(
             continue
         rate = (performance_change_rate(stages[0].mean, stages[-1].mean)
                 if len(stages) >= 2 and stages[0].mean != 0 else None)
+        per_run = run_scores(g.returns, g.eval_every, m, g.change_points)
+        windows = [(st.window_start, st.stop) for st in stages]
         rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, tuple(stages), rate,
-                                     tuple(_recoveries(g, stages, fractions)), ref))
+                                     tuple(_recoveries(g, stages, fractions)), ref,
+                                     stage_cis=tuple(_ci(v) for v in per_run.values()),
+                                     stage_greedy=tuple(_greedy(g, windows))))
     return rows
 
 
@@ -505,6 +547,16 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return [line(header), "|" + "|".join("---" for _ in header) + "|", *(line(r) for r in rows)]
 
 
+_CI_NOTE = ("95% CI: of the mean over runs of each run's window mean (rliable stratified bootstrap, 2,000 "
+            "resamples), not the standard deviation. Standard deviation: the paper's stability σ̄ (Eq. 21) over "
+            "the window's points of the run-averaged curve. Greedy: 10 noise-free episodes per evaluation point "
+            "(clean actor, soft actions), averaged over the window's points and the runs; - where not logged.")
+
+
+def _iv(iv: Interval | None) -> str:
+    return "-" if iv is None else f"[{iv.low:.2f}, {iv.high:.2f}]"
+
+
 def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
     table = paper.standard_table(scenario)
     title = f"{table.name} — {scenario}" if table else scenario
@@ -514,12 +566,13 @@ def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
     body = []
     for r in rows:
         p = r.paper
-        body.append([r.label, _f(r.mean), _f(r.std), _ep(r.converged_episode),
+        body.append([r.label, _f(r.mean), _iv(r.ci), _f(r.std), _ep(r.converged_episode), _f(r.greedy),
                      _f(p.mean if p else None), _f(p.std if p else None), _ep(p.converged_episode if p else None),
                      str(r.runs), r.note])
-    lines += _table(["Algorithm", "Average Reward", "Standard Deviation", "Converged Episodes",
+    lines += _table(["Algorithm", "Average Reward", "95% CI", "Standard Deviation", "Converged Episodes", "Greedy",
                      "Average Reward (paper)", "Standard Deviation (paper)", "Converged Episodes (paper)",
                      "Runs", "Note"], body)
+    lines += ["", _CI_NOTE]
     return lines + [""]
 
 
@@ -535,9 +588,10 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
             # Nothing of ours to show yet; keep the paper's rows so the comparison target is visible.
             pst = r.paper.stages if r.paper else ()
             if not pst:
-                body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
+                body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
             for i, ps in enumerate(pst):
-                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-" if i == 0 else "",
+                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-", "-",
+                             "-" if i == 0 else "",
                              _f(ps.mean), _f(ps.std), _ep(ps.converged_episode),
                              _pct(r.paper.perf_change_rate) if i == 0 and r.paper else "",
                              str(r.runs) if i == 0 else "", r.note if i == 0 else ""])
@@ -545,15 +599,18 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
         for i, s in enumerate(r.stages):
             ps = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
             body.append([
-                r.label if i == 0 else "", _ep(s.start), _f(s.mean), _f(s.std), _ep(s.converged_episode),
+                r.label if i == 0 else "", _ep(s.start), _f(s.mean),
+                _iv(r.stage_cis[i] if i < len(r.stage_cis) else None), _f(s.std), _ep(s.converged_episode),
+                _f(r.stage_greedy[i] if i < len(r.stage_greedy) else None),
                 _pct(r.perf_change_rate) if i == 0 else "",
                 _f(ps.mean if ps else None), _f(ps.std if ps else None), _ep(ps.converged_episode if ps else None),
                 (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
                 str(r.runs) if i == 0 else "", r.note if i == 0 else "",
             ])
-    lines += _table(["Algorithm", "Change Point", "Average Reward", "Standard Dev.", "Converged Episodes",
-                     "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
+    lines += _table(["Algorithm", "Change Point", "Average Reward", "95% CI", "Standard Dev.", "Converged Episodes",
+                     "Greedy", "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
                      "Converged Episodes (paper)", "Perf. Change Rate (paper)", "Runs", "Note"], body)
+    lines += ["", _CI_NOTE]
     rec_rows: list[list[str]] = []
     fractions: list[float] = []
     for r in rows:

@@ -242,12 +242,14 @@ def test_write_report(tmp_path: Path) -> None:
         assert f.stat().st_size > 0 and f.read_bytes()[:8] == PNG_MAGIC
     md = files[0].read_text(encoding="utf-8")
     # Table 2, ours then the paper's
-    assert "| MACPH | -45.00 | 1.58 | 170 | -44.43 | 2.86 | 50,000 |" in md
-    assert "| MADDPG | -65.00 | 0.00 | 160 | -64.77 | 3.04 | 50,500 | 4 |" in md
+    # the CI of two runs at -44 and -46: resampled means -46, -45, -44 with p = 1/4, 1/2, 1/4;
+    # no evals.csv in the fixture, so no greedy column ("-")
+    assert "| MACPH | -45.00 | [-46.00, -44.00] | 1.58 | 170 | - | -44.43 | 2.86 | 50,000 |" in md
+    assert "| MADDPG | -65.00 | [-66.00, -64.00] | 0.00 | 160 | - | -64.77 | 3.04 | 50,500 | 4 |" in md
     # Table 4, stage rows
-    assert "| MACPH | 0 | -50.00 | 2.83 | 32 | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
-    assert "|  | 40 | -60.00 | 2.83 | 72 |  | -53.06 | 0.69 | 56,700 |" in md
-    assert "|  | 80 | -45.00 | 1.41 | 112 |  | -41.86 | 0.88 | 60,500 |" in md
+    assert "| MACPH | 0 | -50.00 | [-51.00, -49.00] | 2.83 | 32 | - | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
+    assert "|  | 40 | -60.00 | [-61.00, -59.00] | 2.83 | 72 | - |  | -53.06 | 0.69 | 56,700 |" in md
+    assert "|  | 80 | -45.00 | [-46.00, -44.00] | 1.41 | 112 | - |  | -41.86 | 0.88 | 60,500 |" in md
     # recovery
     assert "| MACPH | 40 | stage 1 | -50.00 | not recovered | not recovered |" in md
     assert "| MACPH | 80 | stage 1 | -50.00 | 12 | 12 |" in md
@@ -307,3 +309,16 @@ def test_runs_under_other_readings_are_their_own_rows(tmp_path) -> None:
     groups = group_records([load_record(tmp_path / "new"), load_record(tmp_path / "old")])
     labels = sorted(g.algorithm for g in groups)
     assert labels == ["MACPH", "MACPH [replay.recent_weight=one, apsn.sample=False]"]
+
+
+def test_greedy_column_reads_the_final_window_of_evals_csv(tmp_path) -> None:
+    """Window M = 5 points of 10 episodes: greedy values at episodes 60..100 average to -7 (earlier ones ignored)."""
+    cfg = _config("maddpg", "navigation", 2, 100)
+    write_record(tmp_path / "r", cfg, np.zeros((2, 100)))
+    rows = ["episode,mean_return,original_view,run0,run1,greedy_mean,greedy_run0,greedy_run1"]
+    for ep in range(10, 101, 10):
+        g = -100.0 if ep <= 50 else -7.0 + (ep - 80) / 10.0  # -9, -8, -7, -6, -5 for episodes 60..100
+        rows.append(f"{ep},0,0,0,0,{g},{g},{g}")
+    (tmp_path / "r" / "evals.csv").write_text("\n".join(rows) + "\n")
+    row = standard_rows(group_records([load_record(tmp_path / "r")]), "navigation")[0]
+    assert row.greedy == pytest.approx(-7.0)
