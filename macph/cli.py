@@ -202,6 +202,24 @@ def compare(
     typer.echo(text)
 
 
+@app.command(help="REPRODUCTION.md: every claim of the paper with our numbers, 95% CIs, a verdict and the command behind it.")
+def claims(
+    results: Path = typer.Argument(Path("results/scale1"), help="Folder of the scale-1 protocol runs (table2/, table3/, ...)."),
+    first_readings: Optional[Path] = typer.Option(Path("results/scale1-readings-v1"), help="Runs under the first readings, for the readings table."),
+    out: Path = typer.Option(Path("REPRODUCTION.md"), help="File to (re)write; its text above the generated marker is kept."),
+) -> None:
+    try:
+        from macph.experiments.reproduction import write_reproduction
+
+        if not results.is_dir():
+            raise ValueError(f"{results} is not a folder of protocol runs")
+        v1 = first_readings if first_readings is not None and first_readings.is_dir() else None
+        path = write_reproduction(out, results, v1)
+    except _user_errors() as exc:
+        _fail(str(exc))
+    typer.echo(str(path))
+
+
 @app.command(help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped.")
 def reproduce(
     target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | all"),
