@@ -26,15 +26,22 @@ USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError)
 
 
 def _fail(msg: str) -> None:
-    typer.echo(f"error: {msg}", err=True)
+    typer.echo(f"error: {_one_line(msg)}", err=True)
     raise typer.Exit(2)
+
+
+def _one_line(msg: object) -> str:
+    """An exception's message on one line (OSError: its reason and file)."""
+    if isinstance(msg, OSError) and msg.strerror:
+        return f"{msg.strerror}: {msg.filename}" if msg.filename else msg.strerror
+    return " ".join(str(msg).split())
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     from macph.training.checkpoint import CheckpointError
     from macph.training.loop import RunDirError
 
-    return (*USER_ERRORS, CheckpointError, RunDirError)
+    return (*USER_ERRORS, CheckpointError, RunDirError, OSError)
 
 
 def _print_result(status: str, out_dir: Path) -> None:
@@ -95,6 +102,13 @@ def train(
     overwrite: bool = typer.Option(False, help="Replace a different run already in --out."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
+    if resume is not None:
+        given = [flag for flag, value in (("--preset", preset), ("--scenario", scenario), ("--runs", runs),
+                                          ("--seed", seed), ("--config", config), ("--set", set_), ("--out", out),
+                                          ("--overwrite", overwrite)) if value]
+        if given:
+            _fail(f"--resume continues the run recorded in {resume}; {', '.join(given)} would change it "
+                  f"(only --episodes may extend it); train a new run with --out instead")
     try:
         from macph.training import run_training
 
@@ -104,7 +118,9 @@ def train(
             overwrite=overwrite, progress=progress,
         )
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
+    if status == "failed":
+        raise typer.Exit(3)
     _print_result(status, out_dir)
     if status == "interrupted":
         raise typer.Exit(130)
@@ -137,7 +153,7 @@ def eval_(
             raise ValueError(f"--episodes must be > 0, got {episodes}")
         result = evaluate_run(run, episodes=episodes, phase=phase)
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     typer.echo(f"greedy team return over {episodes} episodes, phase {result['phase']} (episode {result['checkpoint_episode']} checkpoint):")
     for r, v in enumerate(result["per_run"]):
         typer.echo(f"  run {r}: {v:.3f}")
@@ -156,7 +172,7 @@ def render(
 
         paths = render_run(run, out or run, seed=seed, run_index=run_index)
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     for p in paths:
         typer.echo(str(p))
 
@@ -175,7 +191,7 @@ def report(
             raise ValueError(f"no run directories found under {', '.join(map(str, runs))}")
         files = write_report(dirs, out)
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     for f in files:
         typer.echo(str(f))
 
@@ -198,7 +214,7 @@ def compare(
             raise ValueError(f"{run_a} is {rec_a.scenario} and {run_b} is {rec_b.scenario}: not comparable")
         text = format_comparison(str(run_a), str(run_b), compare_scores(a, b, reps))
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     typer.echo(text)
 
 
@@ -216,7 +232,7 @@ def claims(
         v1 = first_readings if first_readings is not None and first_readings.is_dir() else None
         path = write_reproduction(out, results, v1)
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     typer.echo(str(path))
 
 
@@ -238,7 +254,7 @@ def reproduce(
         files = run_reproduce(target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress,
                               only=wanted)
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     for f in files:
         typer.echo(str(f))
 
@@ -265,17 +281,26 @@ def demo(
             for p in render_run(out_dir, out_dir, seed=0, run_index=0):
                 typer.echo(f"wrote {p}")
     except _user_errors() as exc:
-        _fail(str(exc))
+        _fail(exc)
     _print_result(status, out_dir)
 
 
 def main() -> None:
-    """Console entry point."""
+    """Console entry point: usage errors (``--runs abc``, an unknown option) are one ``error:`` line too."""
+    try:  # typer >= 0.20 carries its own copy of click
+        from typer._click.exceptions import UsageError
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click.exceptions import UsageError
     try:
-        app()
-    except KeyboardInterrupt:
+        code = app(standalone_mode=False)
+    except UsageError as exc:
+        hint = f" (see macph {exc.ctx.info_name} --help)" if exc.ctx is not None and exc.ctx.info_name != "root" else ""
+        typer.echo(f"error: {_one_line(exc.format_message())}{hint}", err=True)
+        sys.exit(2)
+    except (typer.Abort, KeyboardInterrupt):
         typer.echo("interrupted", err=True)
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -408,10 +408,13 @@ class PrioritisedReplay(ReplayBuffer):
         """Leaf ``p^alpha`` ``[T]`` of a transition entering the trees (``new_priority``, read here only)."""
         if self.new_priority == "running_max":
             return self._max_p**self.alpha
-        filled = self._size - self._pending  # leaves written so far (the pending ones are not yet)
-        if filled <= 0:
-            return self._max_p**self.alpha  # an empty tree: the initial priority, 1
-        return self.tree.leaves(filled).max(axis=1)  # the largest p^alpha stored now
+        n = min(self._pending, self.capacity)
+        surviving = self._size - n  # slots written before and not overwritten by the pending adds
+        if surviving <= 0:
+            return self._max_p**self.alpha  # nothing stored yet: the initial priority, 1
+        # they are the slots (ptr - size + j) % capacity, j < surviving (before or after the ring wraps)
+        best = self.tree.max_range(self._ptr - self._size, surviving)  # the largest p^alpha stored now
+        return np.where(best > 0, best, self._max_p**self.alpha)
 
     def _priority(self, td_abs: np.ndarray) -> np.ndarray:
         """``p = |td| (clipped at priority_clip when > 0) + eps`` (float64)."""
@@ -425,15 +428,22 @@ class PrioritisedReplay(ReplayBuffer):
         normaliser ``[T, 1]`` that ``weight_norm`` names (n = ``n_main``, default ``len``)."""
         self.flush()
         n = self._size if n_main is None else n_main
-        slots = self.tree.stratified_sample(k, self._rng, self._size)
+        slots = self._main_slots(self.tree.stratified_sample(k, self._rng, self._size))
         prob = self.tree.get(slots) / self.tree.total()[:, None]
         w = (n * prob) ** (-beta)
         if self.weight_norm == "batch":
             norm = w.max(axis=1, keepdims=True)  # the paper's normalisation: by this batch's max weight
         else:  # baselines: by the largest possible weight, from the smallest priority stored
-            p_min = self.tree.min() / self.tree.total()
+            p_min = self.tree.min(positive=self._zero_leaves) / self.tree.total()
             norm = ((n * p_min) ** (-beta))[:, None]
         return slots, w, norm
+
+    _zero_leaves = False
+    """Whether stored slots may hold leaf 0 (staged composite replay): not part of the distribution."""
+
+    def _main_slots(self, slots: np.ndarray) -> np.ndarray:
+        """Hook: the drawn slots ``[T, k]``, corrected where a draw may not land (staging)."""
+        return slots
 
     def _sample_prioritised(self, k: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         """k stratified slots per tree and their normalised IS weights, both ``[T, k]``."""
@@ -577,6 +587,7 @@ class CompositeReplay(PrioritisedReplay):
         self.recent = int(recent)
         self.recent_weight = recent_weight
         self.staging = bool(staging)
+        self._zero_leaves = self.staging
         self._added = 0  # transitions ever added per run (staging: the FIFO order of T)
         # staging: the priority (before alpha) each transition in T will carry into D, by add order
         # modulo recent; NaN = not yet set (takes the new-entry priority on leaving T).
@@ -620,6 +631,17 @@ class CompositeReplay(PrioritisedReplay):
         self.tree.update_columns(entered % self.capacity, np.zeros((self.num_trees, 1)))
         self._stage_p[:, entered % k] = np.nan
         self._pending = 0
+
+    def _main_slots(self, slots: np.ndarray) -> np.ndarray:
+        """With staging, a draw that float rounding pushed onto a zero leaf (a T slot; the clamp to the
+        filled range can do that) becomes D's newest slot, the one just below T."""
+        if not self.staging:
+            return slots
+        zero = self.tree.get(slots) == 0
+        if zero.any():
+            slots = slots.copy()
+            slots[zero] = (self._ptr - self.recent - 1) % self.capacity
+        return slots
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         k = self.recent

@@ -54,8 +54,9 @@ class SumTree:
         """Sum of all leaves of every tree, ``[T]`` float64 (a copy)."""
         return self._tree[:, 1].copy()
 
-    def min(self) -> np.ndarray:
-        """Minimum over the written leaves (slots below the high-water mark), ``[T]``.
+    def min(self, positive: bool = False) -> np.ndarray:
+        """Minimum over the written leaves (slots below the high-water mark), ``[T]``; with ``positive``,
+        over the written leaves > 0 only (leaves held at 0 are not part of the distribution).
 
         ``+inf`` for a tree nothing was written to. Costs a scan of the written leaves.
         """
@@ -64,7 +65,24 @@ class SumTree:
             return np.full(self.num_trees, np.inf)
         leaves = self._tree[:, self.n_leaves : self.n_leaves + m]
         written = np.arange(m)[None, :] < self._high_water[:, None]
+        if positive:
+            written = written & (leaves > 0)
         return np.min(leaves, axis=1, where=written, initial=np.inf)
+
+    def max_range(self, start: int, count: int) -> np.ndarray:
+        """Maximum of the leaves at slots ``(start + j) % capacity``, ``j < count``, per tree ``[T]``
+        (``-inf`` for an empty range). Reads views, no copy of the leaves."""
+        out = np.full(self.num_trees, -np.inf)
+        count = min(int(count), self.capacity)
+        if count <= 0:
+            return out
+        start = int(start) % self.capacity
+        leaves = self._tree[:, self.n_leaves : self.n_leaves + self.capacity]
+        end = start + count
+        np.maximum(out, leaves[:, start : min(end, self.capacity)].max(axis=1), out=out)
+        if end > self.capacity:
+            np.maximum(out, leaves[:, : end - self.capacity].max(axis=1), out=out)
+        return out
 
     def get(self, slots: np.ndarray) -> np.ndarray:
         """Leaf values at ``slots [T, K]`` -> ``[T, K]`` float64."""

@@ -112,8 +112,8 @@ class ParamNoiseExploration:
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
         """``obs [R·N, rows, obs_dim] -> softmax of the perturbed actor [R·N, rows, act_dim]``.
 
-        Deterministic by default; with ``ApsnConfig.sample`` a Gumbel-softmax sample of the perturbed
-        logits, so the replayed actions have the same kind of distribution as the actor update's."""
+        With ``ApsnConfig.sample`` (the default) a Gumbel-softmax sample of the perturbed logits, as MADDPG's
+        actor acts; without it the deterministic per-head softmax (the first reading)."""
         logits = mlp_forward(self.perturbed, obs, self.activation, self.layer_norm)
         if self.cfg.sample:
             return gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))

@@ -24,6 +24,9 @@ def resolve_train_config(
     overrides: dict[str, object] | None = None,
 ) -> TrainConfig:
     """Build the config from (in rising precedence) the preset, a YAML file, flags and ``--set``."""
+    for flag, value in (("--preset", preset), ("--scenario", scenario)):
+        if value is not None and not str(value).strip():
+            raise ConfigError(f"{flag} must name a {flag[2:]}, got an empty string")
     base = read_yaml(config_file) if config_file else {}
     flags = {k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None}
     merged = dict(flags)
@@ -79,14 +82,17 @@ def run_training(
 
 
 def load_trainer(run_dir: str | Path) -> Trainer:
-    """A :class:`Trainer` restored from a run directory's checkpoint (for eval and render)."""
+    """A :class:`Trainer` restored read-only from a run directory's checkpoint (for eval and render).
+
+    The same rule as ``--resume``: the latest checkpoint, or ``.prev`` when the latest is missing or
+    damaged (with a warning). Nothing in the run directory is written, so an eval during a training
+    cannot touch its records."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").exists():
         raise RunDirError(f"{run_dir} holds no run (no config.yaml)")
-    if not (run_dir / CHECKPOINT).exists():
-        raise RunDirError(f"{run_dir} holds no checkpoint yet")
     cfg = load_config(run_dir / "config.yaml")
-    return Trainer(cfg, run_dir, resume=True, progress=False, log=lambda msg: None, lock=False)
+    warn = lambda msg: print(msg, file=sys.stderr) if msg.startswith("warning") else None  # noqa: E731
+    return Trainer(cfg, run_dir, resume=True, progress=False, log=warn, readonly=True)
 
 
 def _phase_episode(cfg: TrainConfig, phase: int | None, default: int) -> tuple[int, int]:

@@ -84,8 +84,10 @@ class TrainConfig:
             raise ConfigError(f"greedy_eval_episodes must be >= 0, got {self.greedy_eval_episodes}")
         if self.learning_starts is not None and self.learning_starts < 0:
             raise ConfigError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        if self.change_scale <= 0:
-            raise ConfigError(f"change_scale must be > 0, got {self.change_scale}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not (0 < self.change_scale < float("inf")):  # also rejects NaN
+            raise ConfigError(f"change_scale must be a finite number > 0, got {self.change_scale}")
         if self.change_points is not None and not self.non_stationary and self.change_points:
             raise ConfigError(
                 f"change_points is only for the -ns scenarios, got {list(self.change_points)} for {self.scenario}"
@@ -164,7 +166,10 @@ def build_config(
     preset_name = data.get("preset", preset)
     if not isinstance(preset_name, str) or preset_name not in PRESETS:
         raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {preset_name!r}")
-    learner_data = merge(to_dict(make_preset(preset_name)), data.get("learner") or {})
+    learner_over = data.get("learner") or {}
+    if not isinstance(learner_over, dict):
+        raise ConfigError(f"learner must be a mapping of LearnerConfig fields, got {learner_over!r}")
+    learner_data = merge(to_dict(make_preset(preset_name)), learner_over)
     data["learner"] = from_dict(LearnerConfig, learner_data, "learner")
     return from_dict(TrainConfig, data)
 
@@ -182,7 +187,7 @@ def legacy_readings(data: dict) -> dict[str, object]:
     if not isinstance(learner, dict):
         return filled
     for (section, name), value in LEGACY_READINGS.items():
-        sub = learner.get(section)
+        sub = learner.setdefault(section, {})
         if isinstance(sub, dict) and name not in sub:
             sub[name] = value
             filled[f"learner.{section}.{name}"] = value
@@ -215,7 +220,8 @@ def training_identity(cfg: TrainConfig) -> dict:
     """What a run trained, as plain data: the config without :data:`RECORD_ONLY_FIELDS`,
     ``learner.update_threads`` and the settings that the chosen switches never read (replay readings
     under uniform replay, the recent part under prioritised replay, APSN under Gumbel exploration).
-    Two configs with equal identities train the same runs, bit for bit."""
+    Two configs with equal identities train the same runs (bit for bit at the same thread counts;
+    other thread counts change only floating-point rounding)."""
     data = to_dict(cfg)
     for name in RECORD_ONLY_FIELDS:
         data.pop(name, None)
@@ -240,17 +246,41 @@ def config_digest(cfg: TrainConfig) -> str:
     return hashlib.sha256(json.dumps(training_identity(cfg), sort_keys=True).encode()).hexdigest()
 
 
+class _DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping names one key twice (YAML would silently keep the last)."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node, deep=False):  # noqa: ANN001, ANN201 - yaml's signature
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise _DuplicateKeyError(None, None, f"key {key!r} appears twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml(path: str | Path) -> dict:
     """Load a YAML mapping, with a clear error for a missing or malformed file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_bytes().decode("utf-8"), Loader=_UniqueKeyLoader)  # noqa: S506 - a safe loader
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a directory, not a YAML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {path} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {path} cannot be read: {exc.strerror}") from None
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, "problem_mark", None), "line", None)
         where = f" (line {line + 1})" if line is not None else ""
-        raise ConfigError(f"config file {path} is not valid YAML{where}") from None
+        detail = f": {exc.problem}" if isinstance(exc, _DuplicateKeyError) else ""
+        raise ConfigError(f"config file {path} is not valid YAML{where}{detail}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

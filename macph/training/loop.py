@@ -40,7 +40,18 @@ from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
 from macph.provenance import environment
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
-from macph.training.config import TrainConfig, config_digest, dump_config, load_config, replace
+from macph.configs import from_dict
+from macph.learner import LearnerConfig
+from macph.training.config import (
+    TrainConfig,
+    config_digest,
+    dump_config,
+    legacy_readings,
+    load_config,
+    replace,
+    training_identity,
+)
+from macph.training.memory import check_memory
 
 CHECKPOINT = "checkpoint.pt"
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
@@ -93,6 +104,29 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     )
 
 
+def _check_out_path(out: Path) -> None:
+    """The run directory must be (or become) a directory: not a file, not under a file."""
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"--out {out} is a file, not a directory")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RunDirError(f"--out {out} lies under {parent}, which is a file")
+            break
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """Dotted keys where two nested dicts differ, with both values."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        x, y = a.get(k), b.get(k)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += _differences(x, y, f"{prefix}{k}.")
+        elif x != y:
+            out.append((f"{prefix}{k}", x, y))
+    return out
+
+
 class Trainer:
     """Trains ``cfg.runs`` runs of ``cfg.preset`` and keeps the run directory up to date."""
 
@@ -106,17 +140,22 @@ class Trainer:
         progress: bool = True,
         log: Callable[[str], None] | None = None,
         lock: bool = True,
+        readonly: bool = False,
     ) -> None:
         self.out = Path(out_dir)
         self._lock = None
-        self._want_lock = lock
+        self._want_lock = lock and not readonly
+        self.readonly = readonly
+        """Restore only (eval, render): never write to the run directory."""
         self.progress = progress
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
         if cfg.non_stationary and cfg.change_points is None:
             cfg = replace(cfg, change_points=cfg.resolved_change_points)
         self.cfg = cfg
+        check_memory(cfg)  # refuse what cannot fit before anything is created
+        _check_out_path(self.out)
         torch.set_num_threads(cfg.threads)
-        self._prepare_dir(resume, overwrite)
+        resume = self._prepare_dir(resume, overwrite)
         self.env = make_env(cfg)
         self.spec = self.env.spec
         self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
@@ -146,7 +185,10 @@ class Trainer:
         import fcntl
 
         self.out.mkdir(parents=True, exist_ok=True)
-        fh = open(self.out / ".lock", "a+")
+        try:
+            fh = open(self.out / ".lock", "a+")
+        except OSError as exc:
+            raise RunDirError(f"cannot write to the run directory {self.out}: {exc.strerror}") from None
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -160,32 +202,57 @@ class Trainer:
             self._lock.close()
             self._lock = None
 
-    def _prepare_dir(self, resume: bool, overwrite: bool) -> None:
+    def _has_checkpoint(self) -> bool:
+        return (self.out / CHECKPOINT).exists() or (self.out / (CHECKPOINT + ".prev")).exists()
+
+    def _prepare_dir(self, resume: bool, overwrite: bool) -> bool:
+        """Claim the run directory; returns whether there is a checkpoint to restore.
+
+        A directory that holds a run's config but no checkpoint yet (refused, failed or killed before
+        its first checkpoint) has nothing to lose: training it again, or resuming it, starts it from
+        scratch with a note instead of refusing."""
         cfg_path = self.out / "config.yaml"
-        if resume:
-            if not (self.out / CHECKPOINT).exists() and not (self.out / (CHECKPOINT + ".prev")).exists():
-                raise RunDirError(f"--resume: {self.out} holds no run to resume (no {CHECKPOINT})")
+        if resume and self._has_checkpoint():
             if self._want_lock:
                 self._lock = self._acquire_lock()
-            return
-        if cfg_path.exists() and not overwrite:
+                self._clean_stale_tmp()
+            return True
+        if resume and not cfg_path.exists():
+            raise RunDirError(f"--resume: {self.out} holds no run to resume (no config.yaml)")
+        if self.readonly:
+            raise RunDirError(f"{self.out} holds no checkpoint yet")
+        if resume:
+            self.log(f"note: {self.out} has no checkpoint yet (stopped before its first one); starting it from scratch")
+        elif cfg_path.exists() and not overwrite:
             try:
                 existing = load_config(cfg_path)
             except ConfigError:
                 existing = None
-            if existing != self.cfg:
+            if existing is None or training_identity(existing) != training_identity(self.cfg):
                 raise RunDirError(
                     f"{self.out} already holds a different run; pass --overwrite to replace it "
                     f"or --resume to continue it"
                 )
-            raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
-        self.out.mkdir(parents=True, exist_ok=True)
+            if self._has_checkpoint():
+                raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
+            self.log(f"note: {self.out} holds this run without a checkpoint yet; starting it from scratch")
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunDirError(f"cannot create the run directory {self.out}: {exc.strerror}") from None
         if self._want_lock:
             self._lock = self._acquire_lock()
-        if overwrite:
-            for name in (CHECKPOINT, CHECKPOINT + ".prev", "returns.npy", "evals.csv", "meta.json"):
-                (self.out / name).unlink(missing_ok=True)
+            self._clean_stale_tmp()
+        for name in (CHECKPOINT, CHECKPOINT + ".prev", "returns.npy", "evals.csv", "meta.json"):
+            (self.out / name).unlink(missing_ok=True)
         atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
+        return False
+
+    def _clean_stale_tmp(self) -> None:
+        """Remove temporary files a killed writer left (``.<name>.tmp<PID>``); we hold the lock, so none is live."""
+        for tmp in self.out.glob(".*.tmp*"):
+            if tmp.is_file():
+                tmp.unlink(missing_ok=True)
 
     def _write_meta(self, status: str) -> None:
         meta = {
@@ -242,20 +309,49 @@ class Trainer:
         except CheckpointError as exc:
             raise RunDirError(str(exc)) from None
         if used.name != CHECKPOINT:
-            self.log(f"warning: latest checkpoint unusable; resuming from the previous one ({used.name})")
+            self.log(f"warning: latest checkpoint unusable; using the previous one ({used.name})")
+        self._check_identity(state.get("config"), used)
         self.state = LoopState(**state["loop"])
         self.learner.load_state_dict(state["learner"])
         self.env = pickle.loads(state["env"])
         if state["buffer"] is not None:
             self.buffer.load_state_dict(state["buffer"])
-        elif self.state.steps > 0:
-            self.log("note: checkpoint holds no replay buffers (save_buffers=false); refilling before learning")
+        elif self.state.steps > 0 and not self.readonly:
+            starts = self.cfg.learning_start_transitions
+            self.log(
+                f"note: the checkpoint holds no replay buffers (save_buffers=false): learning pauses until "
+                f"{starts:,} new transitions per run ({-(-starts // self.cfg.episode_length):,} episodes) are stored; "
+                f"--set save_buffers=true makes resume exact"
+            )
         done = state["returns"]
         self.returns[:, : done.shape[1]] = done
         self.failed = {int(k): v for k, v in state["failed"].items()}
         self._stats = state.get("stats", {})
-        # the evaluation log after the checkpoint is rebuilt from the restored returns
-        self._rewrite_evals()
+        # the evaluation log after the checkpoint is rebuilt from the restored returns (a training only)
+        if not self.readonly:
+            self._rewrite_evals()
+
+    def _check_identity(self, saved: dict | None, used: Path) -> None:
+        """The checkpoint must hold the run the directory records (``episodes`` may have been extended)."""
+        if saved is None:
+            return
+        try:
+            data = dict(saved)
+            legacy_readings(data)
+            if isinstance(data.get("learner"), dict):
+                data["learner"] = from_dict(LearnerConfig, data["learner"], "learner")
+            ckpt = from_dict(TrainConfig, data)
+        except ConfigError as exc:
+            raise RunDirError(f"{used} holds a config this version cannot read: {exc}") from None
+        a, b = training_identity(ckpt), training_identity(self.cfg)
+        a.pop("episodes", None)
+        b.pop("episodes", None)
+        if a != b:
+            diff = ", ".join(f"{k}: checkpoint {x!r}, config.yaml {y!r}" for k, x, y in _differences(a, b))
+            raise RunDirError(
+                f"{used} is not the run that {self.out / 'config.yaml'} records ({diff}); "
+                f"restore the matching config.yaml or train into another directory"
+            )
 
     # ------------------------------------------------------------------ training
     def _request_stop(self, signum, frame) -> None:  # noqa: ARG002 - signal handler signature
@@ -294,6 +390,13 @@ class Trainer:
         timer = self.timer
         clock = time.perf_counter
         while self.state.episode < until:
+            if self._stop and len(self.failed) == cfg.runs:
+                # every run diverged: a failure, not an interruption; the last checkpoint (if any) is kept
+                self._write_returns()
+                self._write_meta("failed")
+                self.log(f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); "
+                         f"nothing to continue")
+                return "failed"
             if self._stop:
                 self.checkpoint()
                 self._write_meta("interrupted")
@@ -389,18 +492,20 @@ class Trainer:
                 continue
             msg = f"non-finite {what} at step {self.state.steps} (episode {self.state.episode}, update {self.state.updates})"
             self.failed[r] = msg
-            self.log(
-                f"error: run {r} stopped: {msg}; its last good state is kept as "
-                f"checkpoint.run{r}-last-good.pt; the other runs go on"
-            )
-            self._keep_last_good(r)
+            kept = self._keep_last_good(r)
+            where = f"its last good state is kept as {kept.name}" if kept else "it had no checkpoint yet"
+            others = "the other runs go on" if len(self.failed) < self.cfg.runs else "no run is left"
+            self.log(f"error: run {r} stopped: {msg}; {where}; {others}")
 
-    def _keep_last_good(self, run: int) -> None:
+    def _keep_last_good(self, run: int) -> Path | None:
         src = self.out / CHECKPOINT
+        kept = None
         if src.exists():
-            atomic_write_bytes(self.out / f"checkpoint.run{run}-last-good.pt", src.read_bytes())
+            kept = self.out / f"checkpoint.run{run}-last-good.pt"
+            atomic_write_bytes(kept, src.read_bytes())
         if len(self.failed) == self.cfg.runs:
             self._stop = True
+        return kept
 
     @property
     def _last_eval(self) -> float:

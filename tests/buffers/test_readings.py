@@ -129,3 +129,35 @@ def test_staging_state_round_trips() -> None:
 def test_reading_switches_are_validated(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         ReplayConfig(**kwargs)
+
+
+def test_tree_max_after_the_ring_wraps_ignores_overwritten_slots() -> None:
+    """Capacity 4, priorities 8, 1, 1, 2 at slots 0..3; two adds overwrite slots 0, 1: the largest stored
+    priority left is 2 (slot 3), not the overwritten 8."""
+    buf = _filled(4, capacity=4, recent=1, new_priority="tree_max")
+    buf.update_priorities(torch.tensor([[[0, 0, 1, 2, 3]]]), torch.tensor([[[0.0, 8.0, 1.0, 1.0, 2.0]]]))
+    for _ in range(2):
+        buf.add(np.zeros((1, 1, OD)), np.zeros((1, 1, AD)), np.zeros((1, 1)), np.zeros((1, 1, OD)), np.zeros((1, 1)))
+    buf.flush()
+    np.testing.assert_allclose(buf.tree.leaves(4)[0], [2.0, 2.0, 1.0, 2.0], rtol=1e-9)
+
+
+def test_staging_with_buffer_norm_ignores_the_zero_leaves_of_t() -> None:
+    buf = _filled(8, capacity=16, recent=2, staging=True, weight_norm="buffer")
+    w = buf.sample(4, 0.4).weights.numpy()
+    assert np.isfinite(w).all() and (w > 0).all()
+
+
+def test_staging_never_hands_out_a_draw_on_a_t_slot() -> None:
+    """A mass rounded past the last non-zero leaf is clamped to the newest slot, which is in T: it must
+    become D's newest slot instead, with a finite weight."""
+    buf = _filled(40, capacity=64, recent=2, staging=True)
+
+    class Edge:
+        def random(self, shape):  # noqa: ANN001, ANN202
+            return np.full(shape, 1.0 - 2.0**-53)
+
+    buf._rng = Edge()
+    b = buf.sample(4, 0.4)
+    d = b.indices[0, 0, 2:].numpy()
+    assert not np.isin(d, [38, 39]).any() and np.isfinite(b.weights.numpy()).all()
