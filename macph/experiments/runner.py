@@ -172,11 +172,16 @@ def reproduce(
                 continue
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
         proto_dir = Path(out) / name
-        record = {"name": name, "title": protocol.title, "window": protocol.window, "scale": scale,
-                  "runs": runs, "jobs": [{"run_dir": d, "status": s} for d, s in results]}
+        # the report covers every finished job of the protocol, also those an earlier --only call trained
+        every = job_specs(protocol, Path(out), scale, runs, False)
+        done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
+        status = dict(results)
+        record = {"name": name, "title": protocol.title, "window": protocol.window, "scale": scale, "runs": runs,
+                  "jobs": [{"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))}
+                           for s in every]}
         atomic_write_bytes(proto_dir / "protocol.json", json.dumps(record, indent=2).encode())
-        files += write_report([Path(d) for d, _ in results], proto_dir / "report", window=protocol.window,
-                              title=protocol.title, target=name)
+        files += write_report([Path(s.run_dir) for s in every if s.run_dir in done], proto_dir / "report",
+                              window=protocol.window, title=protocol.title, target=name)
     return files
 
 
