@@ -16,7 +16,7 @@ that get descheduled make single updates many times slower, so read ``min ms`` a
 cost and ``median ms`` as the typical one, and rerun when they differ a lot.
 
 Usage: ``python bench/update_speed.py [--threads T] [--iters K] [--presets a,b] [--runs 1,5]``.
-Target (DESIGN.md): MACPH update at R = 5 <= 60 ms.
+Target (docs/speed.md): MACPH update at R = 5 <= 60 ms.
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ def main() -> None:
     target = [r for name, R, r in rows if name == "macph" and R == 5]
     if target:
         ok = "meets" if target[0]["median_ms"] <= 60 else "misses"
-        print(f"\nMACPH at R=5: {target[0]['median_ms']:.1f} ms median, {ok} the 60 ms target (DESIGN.md)")
+        print(f"\nMACPH at R=5: {target[0]['median_ms']:.1f} ms median, {ok} the 60 ms target (docs/speed.md)")
 
 
 if __name__ == "__main__":

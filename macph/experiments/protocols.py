@@ -2,7 +2,7 @@
 
 A :class:`Protocol` lists :class:`Job` s (one training of ``runs`` runs each); the runner executes
 them resumably and the report turns their run directories into the paper's table or figure.
-Numbers follow the design's evaluation protocol (DESIGN.md §Evaluation protocol).
+Numbers follow the design's evaluation protocol (docs/design-choices.md §Training and experiments).
 """
 
 from __future__ import annotations

@@ -21,21 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-try:  # the buffers layer is written concurrently; the learner must import without it
-    from macph.buffers import ReplayConfig
-except ImportError:  # pragma: no cover - only while macph.buffers does not export it yet
-    try:
-        from macph.buffers.config import ReplayConfig
-    except ImportError:
-        ReplayConfig = Any  # type: ignore[misc,assignment]
+from macph.buffers import ReplayConfig
 
 __all__ = ["ApsnConfig", "LearnerConfig", "ReplayConfig"]
 
 
-def _default_replay() -> Any:
-    """The default replay (uniform, MADDPG), resolved lazily from ``macph.buffers``."""
-    if ReplayConfig is Any:
-        raise ImportError("macph.buffers.ReplayConfig is not available: the buffers layer is missing")
+def _default_replay() -> ReplayConfig:
+    """The default replay (uniform, MADDPG)."""
     return ReplayConfig()
 
 

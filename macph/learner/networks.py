@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators", "group_slice"]
+__all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators"]
 
 Params = list[Tensor]
 """Flat parameter list ``[W_0, b_0, W_1, b_1, ...]``, each with a leading group axis."""
@@ -192,8 +192,3 @@ def _mlp_forward_layer_norm(parts: Sequence[Tensor], params: Sequence[Tensor], a
         h = act(torch.nn.functional.layer_norm(h, h.shape[-1:]))
         h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
     return h
-
-
-def group_slice(params: Sequence[Tensor], start: int, stop: int) -> Params:
-    """Views of groups ``start:stop`` of every tensor (e.g. critic 1 of a twin: ``0:R·N``)."""
-    return [p[start:stop] for p in params]

@@ -283,8 +283,7 @@ def test_load_state_dict_rejects_other_shapes():
         _learner("maddpg", R=3).load_state_dict(sd)
 
 
-def test_real_buffers_if_available():
-    pytest.importorskip("macph.buffers.replay")
+def test_real_buffers():
     from macph.buffers.replay import make_buffer
 
     for name in ("maddpg", "macph"):

@@ -17,7 +17,7 @@ def test_one_step_game_is_learned(name):
 
     Greedy action probability on action 1 must rise well above the initial ~1/3 within 150 updates.
     """
-    make_buffer = pytest.importorskip("macph.buffers.replay").make_buffer
+    from macph.buffers.replay import make_buffer
     R, Bsz = 2, 64
     cfg = make_preset(name, batch_size=Bsz, replay={"capacity": 512, "recent": 16})
     L = Learner(cfg, SPEC, R, seed=0)

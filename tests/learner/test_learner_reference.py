@@ -1,4 +1,4 @@
-"""Review tests of the batched learner against a plain, loop-based reference of the original code.
+"""The batched learner against a plain, loop-based reference of the original code.
 
 The reference (``_reference_update``) re-implements one MADDPG/DDPG/MATD3 update the way the original
 TF1 code reads, one (critic, run, agent) network at a time, with explicit concatenated critic inputs

@@ -1,4 +1,4 @@
-"""Review tests of PER / CERB against hand-computed values (baselines' PER, the paper's Eqs. 6-8).
+"""PER / CERB edge cases against hand-computed values (baselines' PER, the paper's Eqs. 6-8).
 
 Two of these began as demonstrations of defects, since fixed; they now guard against their return.
 """
