@@ -54,17 +54,43 @@ def _save(fig: Figure, path: str | os.PathLike[str]) -> Path:
     return out
 
 
+BAND = "shaded: 95% CI of the mean over runs (t interval), not the std"
+"""What the bands of the curve figures show (written under every such figure)."""
+
+
+def mean_ci_band(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point: the mean over runs and the half-width of its 95 % t interval, ``t_{0.975, n-1}·s/√n``
+    (0 for one run)."""
+    n = pts.shape[0]
+    mean = pts.mean(axis=0)
+    if n < 2:
+        return mean, np.zeros_like(mean)
+    from scipy import stats
+
+    return mean, stats.t.ppf(0.975, n - 1) * pts.std(axis=0, ddof=1) / np.sqrt(n)
+
+
+def _thousands(ax: Axes) -> None:
+    """Episode ticks as 30k, 35k, ... and few enough of them that labels never run together."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if abs(v) >= 1000 else f"{v:g}"))
+
+
 def _draw_series(ax: Axes, series: Sequence[CurveSeries], every: int, lo: int = 0, hi: int | None = None) -> None:
-    """Mean over runs with a ±1 std band, x = episode at the end of each block, restricted to [lo, hi]."""
+    """Mean over runs with its 95 % CI band, x = episode at the end of each block, restricted to [lo, hi]."""
     for s in series:
         pts = eval_points(s.returns, every)
         if pts.shape[1] == 0:
             continue
         x = (np.arange(pts.shape[1]) + 1) * every
         keep = (x > lo) & (x <= (hi if hi is not None else x[-1]))
-        mean, std = pts.mean(axis=0)[keep], pts.std(axis=0)[keep]
+        mean, half = mean_ci_band(pts)
+        mean, half = mean[keep], half[keep]
         (line,) = ax.plot(x[keep], mean, label=s.label, linewidth=1.2)
-        ax.fill_between(x[keep], mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.fill_between(x[keep], mean - half, mean + half, color=line.get_color(), alpha=0.2, linewidth=0)
+    _thousands(ax)
 
 
 def _legend(ax: Axes) -> None:
@@ -87,14 +113,14 @@ def plot_curves(
     title: str = "",
     ylabel: str = "team episode return",
 ) -> Path:
-    """Full training view (Figures 6a, 7a, 9a, 10a): one line per series, std bands, change points dashed."""
+    """Full training view (Figures 6a, 7a, 9a, 10a): one line per series, 95% CI bands of the mean, change points dashed."""
     fig = _new_figure(7.0, 4.0)
     ax = fig.add_subplot()
     _draw_series(ax, series, every)
     _mark_changes(ax, change_points)
     ax.set_xlabel(f"episode (mean of every {every})")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(f"{title}\n{BAND}" if title else BAND, fontsize=9)
     ax.grid(alpha=0.3)
     _legend(ax)
     return _save(fig, path)
@@ -143,13 +169,12 @@ def plot_zoom(
             ax.set_ylabel(ylabel)
             _legend(ax)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
+    fig.suptitle(f"{title}\n{BAND}" if title else BAND, fontsize=9)
     return _save(fig, path)
 
 
 def plot_training_curve(record: RunRecord | str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
-    """One run directory: every run's curve (thin), their mean with a std band, change points marked."""
+    """One run directory: every run's curve (thin), their mean with its 95% CI band, change points marked."""
     rec = record if isinstance(record, RunRecord) else load_record(record)
     every = rec.eval_every if rec.episodes_done >= rec.eval_every else max(1, rec.episodes_done)
     pts = eval_points(rec.returns, every)
@@ -159,12 +184,13 @@ def plot_training_curve(record: RunRecord | str | os.PathLike[str], path: str | 
     for j, run in enumerate(pts):
         ax.plot(x, run, color="0.6", linewidth=0.6, label="runs" if j == 0 else None)
     if pts.shape[1]:
-        mean, std = pts.mean(axis=0), pts.std(axis=0)
+        mean, half = mean_ci_band(pts)
         ax.plot(x, mean, color="C0", linewidth=1.5, label=f"mean of {pts.shape[0]} runs")
-        ax.fill_between(x, mean - std, mean + std, color="C0", alpha=0.2, linewidth=0)
+        ax.fill_between(x, mean - half, mean + half, color="C0", alpha=0.2, linewidth=0)
+    _thousands(ax)
     _mark_changes(ax, [c for c in rec.change_points if c <= rec.episodes_done])
     done = "" if rec.complete else f" ({rec.episodes_done}/{rec.episodes} episodes)"
-    ax.set_title(f"{rec.preset} on {rec.scenario}{done}")
+    ax.set_title(f"{rec.preset} on {rec.scenario}{done}\n{BAND}", fontsize=9)
     ax.set_xlabel(f"episode (mean of every {every})")
     ax.set_ylabel("team episode return")
     ax.grid(alpha=0.3)

@@ -742,7 +742,7 @@ def write_report(
         cps = next((g.change_points for g in mine if g.change_points), ())
         every, fine = mine[0].eval_every, mine[0].fine_every
         p = plots.plot_curves(labelled, out / f"curves_{_slug(sc)}.png", every=every, change_points=cps,
-                              title=f"{sc}: training curves (mean ± std over runs)")
+                              title=f"{sc}: training curves")
         images[f"curves:{sc}"] = p.name
         written.append(p)
         p = plots.plot_zoom(labelled, out / f"curves_{_slug(sc)}_zoom.png", every=fine, change_points=cps,

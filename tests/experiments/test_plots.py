@@ -58,3 +58,12 @@ def test_plot_bars_and_heatmaps(tmp_path: Path) -> None:
     heat = {"navigation": ((0.2, 0.3), (0.05, 0.1, 0.2), grid),
             "communication": ((0.2,), (0.1,), np.array([[np.nan]]))}
     assert _is_png(plot_heatmaps(heat, tmp_path / "f5.png"))
+
+
+def test_mean_ci_band_is_the_t_interval_of_the_mean() -> None:
+    """Runs (0, 2) at one point: mean 1, s = sqrt(2), t_{0.975,1} = 12.706: half-width 12.706 * sqrt(2)/sqrt(2)."""
+    from macph.experiments.plots import mean_ci_band
+
+    mean, half = mean_ci_band(np.array([[0.0], [2.0]]))
+    assert mean[0] == 1.0 and abs(half[0] - 12.7062) < 1e-3
+    assert mean_ci_band(np.array([[5.0, 6.0]]))[1].tolist() == [0.0, 0.0]
