@@ -121,6 +121,10 @@ def train(
         _fail(exc)
     if status == "failed":
         raise typer.Exit(3)
+    if status == "done":
+        from macph.experiments.plots import draw_run_curve
+
+        draw_run_curve(out_dir, warn=lambda msg: typer.echo(msg, err=True))
     _print_result(status, out_dir)
     if status == "interrupted":
         raise typer.Exit(130)
@@ -278,6 +282,9 @@ def demo(
             overwrite=False, progress=progress,
         )
         if status == "done":
+            from macph.experiments.plots import draw_run_curve
+
+            draw_run_curve(out_dir, warn=lambda msg: typer.echo(msg, err=True))
             for p in render_run(out_dir, out_dir, seed=0, run_index=0):
                 typer.echo(f"wrote {p}")
     except _user_errors() as exc:

@@ -25,6 +25,7 @@ __all__ = [
     "plot_curves",
     "plot_zoom",
     "plot_training_curve",
+    "draw_run_curve",
     "plot_normalised_bars",
     "plot_heatmaps",
 ]
@@ -196,6 +197,17 @@ def plot_training_curve(record: RunRecord | str | os.PathLike[str], path: str | 
     ax.grid(alpha=0.3)
     _legend(ax)
     return _save(fig, path)
+
+
+def draw_run_curve(run_dir: str | os.PathLike[str], warn=None) -> Path | None:  # noqa: ANN001
+    """``run_dir/curve.png`` of a run directory; a failure is reported through ``warn`` and never raised
+    (a plot must never lose a finished training)."""
+    try:
+        return plot_training_curve(load_record(run_dir), Path(run_dir) / "curve.png")
+    except Exception as exc:  # noqa: BLE001
+        if warn is not None:
+            warn(f"warning: could not draw the training curve: {exc}")
+        return None
 
 
 def plot_normalised_bars(

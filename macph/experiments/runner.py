@@ -110,6 +110,10 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     else:
         st, _ = run_training(spec.preset, spec.scenario, overrides=spec.overrides, out=run_dir,
                              overwrite=(run_dir / "config.yaml").exists(), progress=spec.progress)
+    if st == "done":
+        from macph.experiments.plots import draw_run_curve
+
+        draw_run_curve(run_dir)
     return str(run_dir), st
 
 

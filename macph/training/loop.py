@@ -11,7 +11,7 @@ Run directory (the run's record)::
     evals.csv       one row per evaluation point: episode, mean and per-run returns, greedy returns
     checkpoint.pt   latest checkpoint (and checkpoint.pt.prev, the one before)
     tb/             TensorBoard events
-    curve.png       training curve (written at the end)
+    curve.png       training curve (drawn by the CLI and the runner: macph.experiments.plots.draw_run_curve)
 """
 
 from __future__ import annotations
@@ -616,14 +616,7 @@ class Trainer:
     def _finish(self) -> None:
         status = "done" if not self.failed else "done-with-failed-runs"
         self._write_meta(status)
-        try:
-            from macph.experiments.plots import plot_training_curve
-            from macph.experiments.records import load_record
-
-            plot_training_curve(load_record(self.out), self.out / "curve.png")
-        except Exception as exc:  # noqa: BLE001 - a plot must never lose a finished training
-            self.log(f"warning: could not draw the training curve: {exc}")
-        self.write_summary()
+        self.write_summary()  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
 
     def write_summary(self) -> Path:
         """A short human-readable summary of the run (summary.md)."""

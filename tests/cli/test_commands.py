@@ -19,6 +19,7 @@ def run_dir(tmp_path_factory):
                               "--episodes", "30", "--set=change_points=[10,20]", "--out", str(out), *TINY])
     assert res.exit_code == 0, res.output
     assert "communication-ns" in res.output and "stage 3" in res.output  # the summary is printed
+    assert (out / "curve.png").exists()
     return out
 
 

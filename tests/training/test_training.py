@@ -25,8 +25,11 @@ def _train(tmp_path, name, tiny, preset="macph", scenario="navigation-ns", **ove
 def test_train_writes_a_complete_run_record(tmp_path, tiny):
     status, out = _train(tmp_path, "r", tiny)
     assert status == "done"
-    for name in ("config.yaml", "meta.json", "returns.npy", "evals.csv", "checkpoint.pt", "curve.png", "summary.md"):
+    for name in ("config.yaml", "meta.json", "returns.npy", "evals.csv", "checkpoint.pt", "summary.md"):
         assert (out / name).exists(), name
+    from macph.experiments.plots import draw_run_curve  # the callers above training draw the curve
+
+    assert draw_run_curve(out) == out / "curve.png" and (out / "curve.png").stat().st_size > 0
     rec = load_record(out)
     assert rec.returns.shape == (2, 30) and np.isfinite(rec.returns).all()
     assert rec.change_points == (10, 20)
