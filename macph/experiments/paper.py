@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from macph.envs.schedule import PAPER_CHANGE_POINTS
+
 __all__ = [
     "PaperRow",
     "PaperStage",
@@ -159,7 +161,7 @@ def _ns(algorithm: str, cps: tuple[int, int], stages: tuple[tuple[float, float, 
     )
 
 
-_NAV_CP = (40_000, 60_000)
+_NAV_CP = PAPER_CHANGE_POINTS["navigation-ns"]
 TABLE4 = PaperStageTable(
     name="Table 4",
     scenario="navigation-ns",
@@ -174,7 +176,7 @@ TABLE4 = PaperStageTable(
     ),
 )
 
-_COM_CP = (20_000, 30_000)
+_COM_CP = PAPER_CHANGE_POINTS["communication-ns"]
 TABLE5 = PaperStageTable(
     name="Table 5",
     scenario="communication-ns",

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from macph.envs.schedule import PAPER_CHANGE_POINTS
+
 ABLATIONS = ("maddpg", "mac", "map", "mah", "macph")
 """Table 2/3 presets: MADDPG, its three single-mechanism ablations, MACPH."""
 BASELINES = ("ddpg", "maddpg", "matd3", "macph")
@@ -110,7 +112,8 @@ PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
     "table4": _table(
-        "table4", "Non-stationary navigation (Table 4, Figure 9)", "navigation-ns", 80_000, 40, BASELINES, (40_000, 60_000)
+        "table4", "Non-stationary navigation (Table 4, Figure 9)", "navigation-ns", 80_000, 40, BASELINES,
+        PAPER_CHANGE_POINTS["navigation-ns"]
     ),
     "table5": _table(
         "table5",
@@ -119,7 +122,7 @@ PROTOCOLS: dict[str, Protocol] = {
         40_000,
         20,
         BASELINES,
-        (20_000, 30_000),
+        PAPER_CHANGE_POINTS["communication-ns"],
     ),
     "fig4": _fig4(),
     "fig5": _fig5(),

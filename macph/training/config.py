@@ -14,13 +14,11 @@ from typing import Literal
 import yaml
 
 from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
+from macph.envs.schedule import PAPER_CHANGE_POINTS  # the one definition, in the lowest layer that needs it
 from macph.learner import LearnerConfig, PRESETS, make_preset
 
-SCENARIOS = ("navigation", "communication", "navigation-ns", "communication-ns")
-"""Scenario names: standard and non-stationary (``-ns``) variants of the paper's two tasks."""
+from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
 
-PAPER_CHANGE_POINTS = {"navigation-ns": (40_000, 60_000), "communication-ns": (20_000, 30_000)}
-"""The paper's change points (episodes) for the non-stationary scenarios."""
 
 
 @dataclass(frozen=True)

@@ -469,9 +469,7 @@ class Trainer:
 
     def _beta(self) -> float:
         """PER's β, annealed linearly from beta0 to 1 over the training's steps."""
-        b0 = self.cfg.learner.replay.beta0
-        frac = min(1.0, self.state.steps / max(1, self.cfg.total_steps))
-        return b0 + frac * (1.0 - b0)
+        return self.cfg.learner.replay.beta_at(self.state.steps / max(1, self.cfg.total_steps))
 
     def _collect(self, stats: dict[str, torch.Tensor]) -> None:
         finite = stats.get("finite")
