@@ -98,3 +98,10 @@ def test_every_run_diverging_is_a_failure_not_an_interruption(tmp_path: Path) ->
     assert "interrupted" not in res.output and "every run stopped" in res.output
     assert "last-good" not in res.output or (run / "checkpoint.run0-last-good.pt").exists()
     assert '"status": "failed"' in (run / "meta.json").read_text()
+
+
+@pytest.mark.parametrize("command", ["render", "report"])
+def test_an_unwritable_output_location_is_one_error_line(done_run: Path, command: str) -> None:
+    args = [command, str(done_run), "--out", "/proc/macph-out"]  # /proc refuses new entries, root included
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2 and res.output.startswith("error:") and len(res.output.strip().splitlines()) == 1
