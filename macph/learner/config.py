@@ -122,6 +122,11 @@ class LearnerConfig:
     per agent, and the actor loss replaces every agent's action by the policy's. Not part of the paper's
     algorithms (they train N independent networks): for parameter-sharing studies and like-for-like
     speed comparisons (docs/design-choices.md §Parameter sharing)."""
+    precision: Literal["fp32", "bf16"] = "fp32"
+    """Matmul precision inside :meth:`~macph.learner.learner.Learner.update` (critic, targets, actor loss):
+    ``fp32``, or ``bf16`` = bfloat16 inputs with float32 accumulation for the input and hidden layers on the
+    CPU's matrix units, everything else float32 (master weights, Adam, targets, TD errors, priorities,
+    losses). Acting stays float32. Not yet shown equivalent at the paper's scale: reproductions use fp32."""
     update_threads: int = 0
     """Torch intra-op threads used inside :meth:`~macph.learner.learner.Learner.update` only (restored
     afterwards); 0 = keep the process's setting (``TrainConfig.threads``). Acting runs tiny ops that are
@@ -144,6 +149,8 @@ class LearnerConfig:
             _fail(c, "n_layers", self.n_layers, "a positive int")
         if self.activation not in ("relu", "tanh"):
             _fail(c, "activation", self.activation, "'relu' or 'tanh'")
+        if self.precision not in ("fp32", "bf16"):
+            _fail(c, "precision", self.precision, "'fp32' or 'bf16'")
         if not isinstance(self.share_params, bool):
             _fail(c, "share_params", self.share_params, "a bool")
         if not (isinstance(self.update_threads, int) and not isinstance(self.update_threads, bool) and self.update_threads >= 0):

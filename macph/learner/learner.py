@@ -282,6 +282,7 @@ class Learner:
         self.L = cfg.agent_groups(self.N)  # agent groups that own networks: N, or 1 when shared
         self.od, self.ad, self.heads = spec.obs_dim, spec.act_dim, tuple(spec.act_heads)
         self.C = cfg.n_critics
+        self._mm = torch.bfloat16 if cfg.precision == "bf16" else None  # the one place precision is read
         self.seed = int(seed)
         self.ci = make_critic_input(cfg, spec)
 
@@ -358,7 +359,7 @@ class Learner:
         C = len(params[0]) // (self.R * self.L)
         if C > 1:  # twin critics read the same input: repeat it along the group axis
             x = [p.unsqueeze(0).expand(C, *p.shape).reshape(C * p.shape[0], *p.shape[1:]) for p in x]
-        return self.ci.q_layout(mlp_forward(params, x, self.cfg.activation), C, self.R, self.N, B)
+        return self.ci.q_layout(mlp_forward(params, x, self.cfg.activation, matmul_dtype=self._mm), C, self.R, self.N, B)
 
     def _group_sum(self, loss: Tensor) -> Tensor:
         """The scalar to differentiate from per-agent losses ``[..., R, N]``: each network's own loss
@@ -380,7 +381,7 @@ class Learner:
         cfg = self.cfg
 
         def target_policy(x: Tensor) -> Tensor:
-            logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm)
+            logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm, self._mm)
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
 
@@ -465,7 +466,7 @@ class Learner:
         own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
         do_actor = self.n_updates % cfg.policy_delay == 0
         if do_actor:
-            logits = mlp_forward(self.actor, own_obs, cfg.activation, cfg.apsn.layer_norm)
+            logits = mlp_forward(self.actor, own_obs, cfg.activation, cfg.apsn.layer_norm, self._mm)
             stats.update(self.exploration.adapt(self.actor, own_obs, logits))
             a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads

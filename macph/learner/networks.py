@@ -103,7 +103,11 @@ def _bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
 
 
 def mlp_forward(
-    params: Sequence[Tensor], x: Tensor | Sequence[Tensor], activation: str = "relu", layer_norm: bool = False
+    params: Sequence[Tensor],
+    x: Tensor | Sequence[Tensor],
+    activation: str = "relu",
+    layer_norm: bool = False,
+    matmul_dtype: torch.dtype | None = None,
 ) -> Tensor:
     """Forward pass of G stacked MLPs: ``x [G, rows, fan_in] -> [G, rows, out]``.
 
@@ -124,6 +128,8 @@ def mlp_forward(
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
     if layer_norm:
         return _mlp_forward_layer_norm(parts, params, activation)
+    if matmul_dtype is not None and parts[0].shape[1] > 64:
+        return _mlp_forward_mixed(parts, params, activation, matmul_dtype)
     rows = parts[0].shape[1]
     if rows >= 2 * _CHUNK_ROWS and not (
         torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))
@@ -174,6 +180,33 @@ def _mlp_forward(parts: Sequence[Tensor], params: Sequence[Tensor], activation: 
             h = torch.bmm(h, W).add_(b)
         else:
             h = _bias_act(torch.bmm(h, W), b, activation)
+    return h
+
+
+def _mlp_forward_mixed(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype) -> Tensor:
+    """Mixed precision (``LearnerConfig.precision="bf16"``): the input and hidden layers' matmuls take
+    ``dtype`` (bfloat16) inputs, which the CPU's matrix units multiply with float32 accumulation; their
+    products are rounded to ``dtype`` and widened back to float32, where the bias, the activation and
+    everything else stay (master weights, gradients, Adam, losses). The output layer (64 -> 5 or 1: little
+    to gain, and it sets the Q values' precision) stays float32. Autograd casts gradients back to float32
+    through the ``.to`` calls."""
+    n = len(params) // 2
+    act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
+    W0, off, h = params[0], 0, None
+    for part in parts:
+        p = torch.bmm(part.to(dtype), W0[:, off : off + part.shape[-1]].to(dtype)).float()
+        h = p if h is None else h + p
+        off += part.shape[-1]
+    if off != W0.shape[1]:
+        raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
+    h = h + params[1]
+    for l in range(1, n):
+        h = act(h)
+        W, b = params[2 * l], params[2 * l + 1]
+        if l == n - 1:
+            h = torch.baddbmm(b, h, W)
+        else:
+            h = torch.bmm(h.to(dtype), W.to(dtype)).float() + b
     return h
 
 
