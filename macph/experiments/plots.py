@@ -105,6 +105,11 @@ def _mark_changes(ax: Axes, change_points: Sequence[int]) -> None:
         ax.axvline(c, color="0.3", linestyle="--", linewidth=1.0, label="change point" if i == 0 else None)
 
 
+def _mark_references(ax: Axes, references: Mapping[str, float]) -> None:
+    for i, (name, value) in enumerate(references.items()):
+        ax.axhline(value, color="0.45", linestyle=":" if i else "-.", linewidth=0.9, label=name)
+
+
 def plot_curves(
     series: Sequence[CurveSeries],
     path: str | os.PathLike[str],
@@ -113,12 +118,14 @@ def plot_curves(
     change_points: Sequence[int] = (),
     title: str = "",
     ylabel: str = "team episode return",
+    references: Mapping[str, float] | None = None,
 ) -> Path:
     """Full training view (Figures 6a, 7a, 9a, 10a): one line per series, 95% CI bands of the mean, change points dashed."""
     fig = _new_figure(7.0, 4.0)
     ax = fig.add_subplot()
     _draw_series(ax, series, every)
     _mark_changes(ax, change_points)
+    _mark_references(ax, references or {})
     ax.set_xlabel(f"episode (mean of every {every})")
     ax.set_ylabel(ylabel)
     ax.set_title(f"{title}\n{BAND}" if title else BAND, fontsize=9)
@@ -137,6 +144,7 @@ def plot_zoom(
     episodes: int | None = None,
     title: str = "",
     ylabel: str = "team episode return",
+    references: Mapping[str, float] | None = None,
 ) -> Path:
     """Zoomed view (Figures 6b, 7b, 9b, 10b) at cadence ``every``.
 
@@ -162,7 +170,9 @@ def plot_zoom(
     for i, (lo, hi, c) in enumerate(spans):
         ax = fig.add_subplot(1, len(spans), i + 1)
         _draw_series(ax, series, every, lo, hi)
-        if c is not None:
+        if c is None:
+            _mark_references(ax, {k: v for k, v in (references or {}).items() if k.startswith("scripted")})
+        else:
             _mark_changes(ax, [c])
         ax.set_xlim(lo, hi)
         ax.set_xlabel(f"episode (mean of every {every})")

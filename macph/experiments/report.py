@@ -553,6 +553,43 @@ _CI_NOTE = ("95% CI: of the mean over runs of each run's window mean (rliable st
             "(clean actor, soft actions), averaged over the window's points and the runs; - where not logged.")
 
 
+_REF_POLICIES = ("scripted", "oracle", "random", "noop")
+
+
+def _references(scenario: str, phase: int) -> dict[str, dict]:
+    """Reference policies' measured returns (results/references, macph.envs.reference) for one scenario
+    and phase under the mpe convention with the paper's agent counts; {} when not measured."""
+    from macph.envs.reference import load_references
+
+    try:
+        refs = load_references()
+    except (OSError, ValueError, KeyError):
+        return {}
+    return {p: refs[(scenario, phase, p, "mpe")] for p in _REF_POLICIES if (scenario, phase, p, "mpe") in refs}
+
+
+def _normalised(mean: float | None, refs: dict[str, dict]) -> str:
+    """(mean − random) / (scripted − random): 0 = the random policy, 1 = the scripted reference."""
+    if mean is None or "scripted" not in refs or "random" not in refs:
+        return "-"
+    lo, hi = refs["random"]["mean"], refs["scripted"]["mean"]
+    return f"{(mean - lo) / (hi - lo):.2f}"
+
+
+def _reference_lines(scenario: str, phases: Sequence[int]) -> list[str]:
+    rows = []
+    for ph in phases:
+        refs = _references(scenario, ph)
+        for name, r in refs.items():
+            rows.append([f"{name} (reference)", "-" if len(phases) == 1 else ("no obstacles" if ph == 0 else "obstacles"),
+                         _f(r["mean"]), f"[{r['ci_low']:.2f}, {r['ci_high']:.2f}]", str(r["episodes"]), _normalised(r["mean"], refs)])
+    if not rows:
+        return []
+    return ["", "Reference policies (not learners; `docs/references.md`), 95% CI over episodes:", "",
+            *_table(["Policy", "Phase", "Average Reward", "95% CI", "Episodes", "Normalised"], rows),
+            "", "Normalised = (reward − random) / (scripted − random) of the same scenario and phase."]
+
+
 def _iv(iv: Interval | None) -> str:
     return "-" if iv is None else f"[{iv.low:.2f}, {iv.high:.2f}]"
 
@@ -564,15 +601,17 @@ def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
     lines = [f"## {title} (standard)", "",
              f"Final window M = {', '.join(map(str, ms))} evaluation points; ours = mean over the runs listed.", ""]
     body = []
+    refs = _references(scenario, 0)
     for r in rows:
         p = r.paper
-        body.append([r.label, _f(r.mean), _iv(r.ci), _f(r.std), _ep(r.converged_episode), _f(r.greedy),
-                     _f(p.mean if p else None), _f(p.std if p else None), _ep(p.converged_episode if p else None),
-                     str(r.runs), r.note])
-    lines += _table(["Algorithm", "Average Reward", "95% CI", "Standard Deviation", "Converged Episodes", "Greedy",
-                     "Average Reward (paper)", "Standard Deviation (paper)", "Converged Episodes (paper)",
+        body.append([r.label, _f(r.mean), _iv(r.ci), _normalised(r.mean, refs), _f(r.std), _ep(r.converged_episode),
+                     _f(r.greedy), _f(p.mean if p else None), _f(p.std if p else None),
+                     _ep(p.converged_episode if p else None), str(r.runs), r.note])
+    lines += _table(["Algorithm", "Average Reward", "95% CI", "Normalised", "Standard Deviation", "Converged Episodes",
+                     "Greedy", "Average Reward (paper)", "Standard Deviation (paper)", "Converged Episodes (paper)",
                      "Runs", "Note"], body)
     lines += ["", _CI_NOTE]
+    lines += _reference_lines(scenario, [0])
     return lines + [""]
 
 
@@ -588,9 +627,9 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
             # Nothing of ours to show yet; keep the paper's rows so the comparison target is visible.
             pst = r.paper.stages if r.paper else ()
             if not pst:
-                body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
+                body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
             for i, ps in enumerate(pst):
-                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-", "-",
+                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-", "-", "-",
                              "-" if i == 0 else "",
                              _f(ps.mean), _f(ps.std), _ep(ps.converged_episode),
                              _pct(r.paper.perf_change_rate) if i == 0 and r.paper else "",
@@ -600,17 +639,19 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
             ps = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
             body.append([
                 r.label if i == 0 else "", _ep(s.start), _f(s.mean),
-                _iv(r.stage_cis[i] if i < len(r.stage_cis) else None), _f(s.std), _ep(s.converged_episode),
+                _iv(r.stage_cis[i] if i < len(r.stage_cis) else None), _normalised(s.mean, _references(scenario, i % 2)),
+                _f(s.std), _ep(s.converged_episode),
                 _f(r.stage_greedy[i] if i < len(r.stage_greedy) else None),
                 _pct(r.perf_change_rate) if i == 0 else "",
                 _f(ps.mean if ps else None), _f(ps.std if ps else None), _ep(ps.converged_episode if ps else None),
                 (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
                 str(r.runs) if i == 0 else "", r.note if i == 0 else "",
             ])
-    lines += _table(["Algorithm", "Change Point", "Average Reward", "95% CI", "Standard Dev.", "Converged Episodes",
-                     "Greedy", "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
+    lines += _table(["Algorithm", "Change Point", "Average Reward", "95% CI", "Normalised", "Standard Dev.",
+                     "Converged Episodes", "Greedy", "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
                      "Converged Episodes (paper)", "Perf. Change Rate (paper)", "Runs", "Note"], body)
-    lines += ["", _CI_NOTE]
+    lines += ["", _CI_NOTE, "Stages 1 and 3 are normalised by the references without obstacles, stage 2 with them."]
+    lines += _reference_lines(scenario, [0, 1])
     rec_rows: list[list[str]] = []
     fractions: list[float] = []
     for r in rows:
@@ -741,12 +782,14 @@ def write_report(
         labelled = [plots.CurveSeries(_row_label(g, mine), g.returns) for g in mine]
         cps = next((g.change_points for g in mine if g.change_points), ())
         every, fine = mine[0].eval_every, mine[0].fine_every
+        refs = _references(sc, 0)  # the obstacle-free phase (stages 1 and 3 of a non-stationary run)
+        ref_lines = {f"{k} (reference)": refs[k]["mean"] for k in ("scripted", "random") if k in refs}
         p = plots.plot_curves(labelled, out / f"curves_{_slug(sc)}.png", every=every, change_points=cps,
-                              title=f"{sc}: training curves")
+                              title=f"{sc}: training curves", references=ref_lines)
         images[f"curves:{sc}"] = p.name
         written.append(p)
         p = plots.plot_zoom(labelled, out / f"curves_{_slug(sc)}_zoom.png", every=fine, change_points=cps,
-                            episodes=max(g.episodes for g in mine), title=f"{sc}: zoomed view")
+                            episodes=max(g.episodes for g in mine), title=f"{sc}: zoomed view", references=ref_lines)
         images[f"zoom:{sc}"] = p.name
         written.append(p)
     f4, f5 = figure4_data(groups), figure5_data(groups)

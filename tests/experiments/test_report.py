@@ -242,14 +242,15 @@ def test_write_report(tmp_path: Path) -> None:
         assert f.stat().st_size > 0 and f.read_bytes()[:8] == PNG_MAGIC
     md = files[0].read_text(encoding="utf-8")
     # Table 2, ours then the paper's
+    # normalised = (mean - random) / (scripted - random) with results/references: (-45 + 148.72) / 113.81 = 0.91;
     # the CI of two runs at -44 and -46: resampled means -46, -45, -44 with p = 1/4, 1/2, 1/4;
     # no evals.csv in the fixture, so no greedy column ("-")
-    assert "| MACPH | -45.00 | [-46.00, -44.00] | 1.58 | 170 | - | -44.43 | 2.86 | 50,000 |" in md
-    assert "| MADDPG | -65.00 | [-66.00, -64.00] | 0.00 | 160 | - | -64.77 | 3.04 | 50,500 | 4 |" in md
+    assert "| MACPH | -45.00 | [-46.00, -44.00] | 0.91 | 1.58 | 170 | - | -44.43 | 2.86 | 50,000 |" in md
+    assert "| MADDPG | -65.00 | [-66.00, -64.00] | 0.74 | 0.00 | 160 | - | -64.77 | 3.04 | 50,500 | 4 |" in md
     # Table 4, stage rows
-    assert "| MACPH | 0 | -50.00 | [-51.00, -49.00] | 2.83 | 32 | - | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
-    assert "|  | 40 | -60.00 | [-61.00, -59.00] | 2.83 | 72 | - |  | -53.06 | 0.69 | 56,700 |" in md
-    assert "|  | 80 | -45.00 | [-46.00, -44.00] | 1.41 | 112 | - |  | -41.86 | 0.88 | 60,500 |" in md
+    assert "| MACPH | 0 | -50.00 | [-51.00, -49.00] | 0.87 | 2.83 | 32 | - | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
+    assert "|  | 40 | -60.00 | [-61.00, -59.00] | 0.94 | 2.83 | 72 | - |  | -53.06 | 0.69 | 56,700 |" in md
+    assert "|  | 80 | -45.00 | [-46.00, -44.00] | 0.91 | 1.41 | 112 | - |  | -41.86 | 0.88 | 60,500 |" in md
     # recovery
     assert "| MACPH | 40 | stage 1 | -50.00 | not recovered | not recovered |" in md
     assert "| MACPH | 80 | stage 1 | -50.00 | 12 | 12 |" in md
