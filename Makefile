@@ -7,7 +7,7 @@ LOCK := requirements/lock.txt
 COMPILE_FLAGS := --quiet --generate-hashes --allow-unsafe --strip-extras --extra test \
 	--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
-.PHONY: demo test test-slow bench lock parity-mpe2 clean-venv
+.PHONY: demo test lint test-slow bench lock parity-mpe2 clean-venv
 
 $(BIN)/macph: pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -18,8 +18,12 @@ $(BIN)/macph: pyproject.toml $(LOCK)
 demo: $(BIN)/macph
 	$(BIN)/macph demo --out runs/demo
 
-test: $(BIN)/macph
+test: lint $(BIN)/macph
 	$(BIN)/python -m pytest
+
+lint: $(BIN)/macph
+	$(BIN)/ruff check macph tests bench
+	$(BIN)/ruff format --check macph tests bench
 
 test-slow: $(BIN)/macph
 	$(BIN)/python -m pytest -m slow

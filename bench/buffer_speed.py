@@ -36,7 +36,7 @@ def fill(buf: ReplayBuffer, rng: np.random.Generator) -> None:
 
 
 def timed(fn, repeats: int) -> str:
-    """"median (min)" milliseconds per call over ``repeats`` calls (after one warm-up)."""
+    """ "median (min)" milliseconds per call over ``repeats`` calls (after one warm-up)."""
     fn()
     ts = []
     for _ in range(repeats):
@@ -56,7 +56,9 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
     print(f"capacity {args.capacity:,}, N={N}, obs {OBS}, act {ACT}, B={B}, torch threads {torch.get_num_threads()}\n")
-    print("| kind | R | sample ms, median (min) | update_priorities ms | add us | bytes/transition/run | GB at capacity |")
+    print(
+        "| kind | R | sample ms, median (min) | update_priorities ms | add us | bytes/transition/run | GB at capacity |"
+    )
     print("|---|---|---|---|---|---|---|")
     for kind in ("uniform", "prioritised", "composite"):
         for R in (1, 5):
@@ -71,10 +73,10 @@ def main() -> None:
                 buf.add(obs, act, rew, obs, done)
             add_us = 1e6 * (time.perf_counter() - t0) / n_add
             fill(buf, rng)
-            sample_ms = timed(lambda: buf.sample(B, 0.5), repeats)
+            sample_ms = timed(lambda buf=buf: buf.sample(B, 0.5), repeats)
             batch = buf.sample(B, 0.5)
             td = torch.rand(R, N, B)
-            upd_ms = timed(lambda: buf.update_priorities(batch.indices, td), repeats)
+            upd_ms = timed(lambda buf=buf, batch=batch, td=td: buf.update_priorities(batch.indices, td), repeats)
             print(
                 f"| {kind} | {R} | {sample_ms} | {upd_ms} | {add_us:.1f} | "
                 f"{buf.bytes_per_transition} | {buf.nbytes / 1e9:.2f} |"

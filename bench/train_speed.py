@@ -249,9 +249,13 @@ def main() -> None:
     ap.add_argument("--only-benchmarl", action="store_true")
     ap.add_argument("--benchmarl-iterations", type=int, default=2, help="timed BenchMARL iterations (6000 frames each)")
     ap.add_argument("--quick", action="store_true", help="fill 200, timed 200, MACPH only")
-    ap.add_argument("--prefill", type=int, default=0,
-                    help="also time MACPH navigation R=5 with the buffer prefilled to this many transitions "
-                         "(e.g. 1000000: a full |D|; measures sampling at a realistic fill and the peak memory)")
+    ap.add_argument(
+        "--prefill",
+        type=int,
+        default=0,
+        help="also time MACPH navigation R=5 with the buffer prefilled to this many transitions "
+        "(e.g. 1000000: a full |D|; measures sampling at a realistic fill and the peak memory)",
+    )
     ap.add_argument("--json", help="also write all measurements to this file")
     args = ap.parse_args()
     if args.one:
@@ -262,9 +266,11 @@ def main() -> None:
     base = dict(fill=args.fill, timed=args.timed, threads=args.threads, update_threads=args.update_threads, seed=0)
     import torch
 
-    print(f"# train_speed: torch {torch.__version__}, {os.cpu_count()} CPUs, threads {args.threads}"
-          f"{f' (update {args.update_threads})' if args.update_threads else ''}, fill {args.fill} ep, "
-          f"timed {args.timed} ep, repeat {args.repeat}; {time.strftime('%Y-%m-%d %H:%M')}")
+    print(
+        f"# train_speed: torch {torch.__version__}, {os.cpu_count()} CPUs, threads {args.threads}"
+        f"{f' (update {args.update_threads})' if args.update_threads else ''}, fill {args.fill} ep, "
+        f"timed {args.timed} ep, repeat {args.repeat}; {time.strftime('%Y-%m-%d %H:%M')}"
+    )
     results: dict = {"args": vars(args), "table": [], "compare": None, "benchmarl": None, "prefill": None}
 
     if not args.only_benchmarl:
@@ -275,52 +281,79 @@ def main() -> None:
                     reps = []
                     for k in range(args.repeat):
                         reps.append(run_sub({**base, "preset": preset, "scenario": scen, "runs": R}))
-                        print(f"  {preset} {scen} R={R} rep {k}: {1e6 * reps[-1]['learn_s_per_step']:.0f} us/step",
-                              file=sys.stderr, flush=True)
+                        print(
+                            f"  {preset} {scen} R={R} rep {k}: {1e6 * reps[-1]['learn_s_per_step']:.0f} us/step",
+                            file=sys.stderr,
+                            flush=True,
+                        )
                     rows.append(reps)
                     results["table"].append(reps)
         print("\n## Training speed, paper schedule (learning regime; projected to the paper's episodes)\n")
-        print("| preset | scenario | R | us/step learn (med, min) | update ms | projected min (med, min) "
-              "| split % world acting add sample update prio log | peak RSS MB | full |D|=1e6 GB |")
+        print(
+            "| preset | scenario | R | us/step learn (med, min) | update ms | projected min (med, min) "
+            "| split % world acting add sample update prio log | peak RSS MB | full |D|=1e6 GB |"
+        )
         print("|---|---|---|---|---|---|---|---|---|")
         for reps in rows:
             r0 = reps[0]
             med, mn = median_min([r["learn_s_per_step"] for r in reps])
             pm, pmin = median_min([project(r, PAPER_EPISODES[r["scenario"]]) for r in reps])
             best = min(reps, key=lambda r: r["learn_s_per_step"])
-            print(f"| {r0['preset']} | {r0['scenario']} | {r0['runs']} | {1e6 * med:.0f}, {1e6 * mn:.0f} "
-                  f"| {statistics.median(r['update_ms'] for r in reps):.1f} | {pm / 60:.1f}, {pmin / 60:.1f} "
-                  f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {r0['buffer_full_gb']:.2f} |")
-        tgt = [reps for reps in rows if reps[0]["preset"] == "macph" and reps[0]["scenario"] == "navigation"
-               and reps[0]["runs"] == 5]
+            print(
+                f"| {r0['preset']} | {r0['scenario']} | {r0['runs']} | {1e6 * med:.0f}, {1e6 * mn:.0f} "
+                f"| {statistics.median(r['update_ms'] for r in reps):.1f} | {pm / 60:.1f}, {pmin / 60:.1f} "
+                f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {r0['buffer_full_gb']:.2f} |"
+            )
+        tgt = [
+            reps
+            for reps in rows
+            if reps[0]["preset"] == "macph" and reps[0]["scenario"] == "navigation" and reps[0]["runs"] == 5
+        ]
         if tgt:
             pm = statistics.median(project(r, 60_000) for r in tgt[0])
-            print(f"\nTarget: MACPH navigation, 5 runs, 60k episodes <= 20 min: projected {pm / 60:.1f} min "
-                  f"({'meets' if pm <= 1200 else 'misses'}); full buffers {tgt[0][0]['buffer_full_gb']:.2f} GB "
-                  f"+ the process (peak RSS here {tgt[0][0]['maxrss_mb']:.0f} MB with "
-                  f"{args.fill + args.timed} episodes stored)")
+            print(
+                f"\nTarget: MACPH navigation, 5 runs, 60k episodes <= 20 min: projected {pm / 60:.1f} min "
+                f"({'meets' if pm <= 1200 else 'misses'}); full buffers {tgt[0][0]['buffer_full_gb']:.2f} GB "
+                f"+ the process (peak RSS here {tgt[0][0]['maxrss_mb']:.0f} MB with "
+                f"{args.fill + args.timed} episodes stored)"
+            )
 
     if args.prefill and not args.only_benchmarl:
-        reps = [run_sub({**base, "preset": "macph", "scenario": "navigation", "runs": 5, "fill": 0,
-                         "prefill": args.prefill}) for _ in range(args.repeat)]
-        ref = [reps_ for reps_ in results["table"] if reps_[0]["preset"] == "macph"
-               and reps_[0]["scenario"] == "navigation" and reps_[0]["runs"] == 5]
+        reps = [
+            run_sub(
+                {**base, "preset": "macph", "scenario": "navigation", "runs": 5, "fill": 0, "prefill": args.prefill}
+            )
+            for _ in range(args.repeat)
+        ]
+        ref = [
+            reps_
+            for reps_ in results["table"]
+            if reps_[0]["preset"] == "macph" and reps_[0]["scenario"] == "navigation" and reps_[0]["runs"] == 5
+        ]
         results["prefill"] = reps
         med, mn = median_min([r["learn_s_per_step"] for r in reps])
         print(f"\n## MACPH navigation R=5 with the buffer prefilled to {args.prefill:,} transitions per run\n")
-        print("| us/step learn (med, min) | update ms (incl. sample+prio) | split % world acting add sample update prio log "
-              "| peak RSS MB | projected min, 60k episodes |")
+        print(
+            "| us/step learn (med, min) | update ms (incl. sample+prio) | split % world acting add sample update prio log "
+            "| peak RSS MB | projected min, 60k episodes |"
+        )
         print("|---|---|---|---|---|")
         if ref:  # the fill phase rate comes from the ordinary run (prefilled runs skip it)
             fill_rate = statistics.median(r["fill_s_per_step"] for r in ref[0])
         else:
-            fill_rate = statistics.median(r["learn_s_per_step"] - r["update_ms"] / 1e3 / r["update_every"] for r in reps)
+            fill_rate = statistics.median(
+                r["learn_s_per_step"] - r["update_ms"] / 1e3 / r["update_every"] for r in reps
+            )
         proj = [project({**r, "fill_s_per_step": fill_rate}, 60_000) for r in reps]
         best = min(reps, key=lambda r: r["learn_s_per_step"])
-        print(f"| {1e6 * med:.0f}, {1e6 * mn:.0f} | {statistics.median(r['update_ms'] for r in reps):.1f} "
-              f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {statistics.median(proj) / 60:.1f} |")
-        print("(a paper-length navigation run holds min(steps, 1e6) transitions: 0.67e6 on average over its "
-              "1.5M steps, full from episode 40,000 on; peak RSS here includes the full 1e6 ring and trees)")
+        print(
+            f"| {1e6 * med:.0f}, {1e6 * mn:.0f} | {statistics.median(r['update_ms'] for r in reps):.1f} "
+            f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {statistics.median(proj) / 60:.1f} |"
+        )
+        print(
+            "(a paper-length navigation run holds min(steps, 1e6) transitions: 0.67e6 on average over its "
+            "1.5M steps, full from episode 40,000 on; peak RSS here includes the full 1e6 ring and trees)"
+        )
 
     if not args.no_compare and not args.only_benchmarl:
         preset = "macph" if "macph" in args.presets else args.presets.split(",")[0]
@@ -329,7 +362,9 @@ def main() -> None:
         for k in range(args.repeat):
             lock = project(run_sub({**base, "preset": preset, "scenario": scen, "runs": 5}), PAPER_EPISODES[scen])
             seq = sum(
-                project(run_sub({**base, "preset": preset, "scenario": scen, "runs": 1, "seed": s}), PAPER_EPISODES[scen])
+                project(
+                    run_sub({**base, "preset": preset, "scenario": scen, "runs": 1, "seed": s}), PAPER_EPISODES[scen]
+                )
                 for s in range(5)
             )
             ratios.append(seq / lock)
@@ -340,8 +375,10 @@ def main() -> None:
         print(f"\n## 5 runs in lockstep vs the same 5 runs one after another ({preset}, {scen}, projected)\n")
         print("| | lockstep R=5 (min) | 5 × R=1 sequential (min) | ratio (med, min) |")
         print("|---|---|---|---|")
-        print(f"| {preset} {scen} | {statistics.median(lock_t) / 60:.1f} | {statistics.median(seq_t) / 60:.1f} "
-              f"| {statistics.median(ratios):.2f}×, {min(ratios):.2f}× |")
+        print(
+            f"| {preset} {scen} | {statistics.median(lock_t) / 60:.1f} | {statistics.median(seq_t) / 60:.1f} "
+            f"| {statistics.median(ratios):.2f}×, {min(ratios):.2f}× |"
+        )
         print(f"Target >= 3×: {'meets' if statistics.median(ratios) >= 3 else 'misses'}")
 
     if not args.no_benchmarl or args.only_benchmarl:
@@ -377,9 +414,16 @@ def benchmarl_args(args, iterations: int, shared: bool = False) -> dict:
     if shared:  # BenchMARL's defaults share_policy_params / share_param_critic: True
         extra["learner.share_params"] = True
     return dict(
-        preset="maddpg", scenario="navigation", runs=1, seed=0, threads=args.threads,
-        update_threads=args.update_threads, fill=fill_ep, timed=iterations * steps_per_iter // ep_len,
-        episode_length=ep_len, extra=extra,
+        preset="maddpg",
+        scenario="navigation",
+        runs=1,
+        seed=0,
+        threads=args.threads,
+        update_threads=args.update_threads,
+        fill=fill_ep,
+        timed=iterations * steps_per_iter // ep_len,
+        episode_length=ep_len,
+        extra=extra,
     )
 
 
@@ -396,8 +440,11 @@ def print_benchmarl(args, results) -> None:
         reps = []
         for k in range(args.repeat):
             reps.append(run_sub(benchmarl_args(args, args.benchmarl_iterations, shared)))
-            print(f"  benchmarl {'shared' if shared else 'independent'} rep {k}: {reps[-1]['update_ms']:.2f} ms/update",
-                  file=sys.stderr, flush=True)
+            print(
+                f"  benchmarl {'shared' if shared else 'independent'} rep {k}: {reps[-1]['update_ms']:.2f} ms/update",
+                file=sys.stderr,
+                flush=True,
+            )
         per = []
         for r in reps:
             E = r["envs_per_run"]
@@ -408,14 +455,20 @@ def print_benchmarl(args, results) -> None:
         results["benchmarl"]["shared" if shared else "independent"] = {"reps": reps, "s_per_100k_frames": per}
         med, mn = median_min(per)
         coll = frames / r["envs_per_run"] * r["collect_s_per_step"]
-        rows.append(f"| {label} | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
-                    f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |")
+        rows.append(
+            f"| {label} | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
+            f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |"
+        )
         if shared:
             verdict = "meets" if BENCHMARL_REF_S / med >= 3 else "misses"
-    print("\n## BenchMARL MADDPG-shaped work (10 envs, 100-step episodes, 6000 frames/iteration, 1000 steps "
-          "of batch 128, 256x256 tanh, |D| 1e6)\n")
+    print(
+        "\n## BenchMARL MADDPG-shaped work (10 envs, 100-step episodes, 6000 frames/iteration, 1000 steps "
+        "of batch 128, 256x256 tanh, |D| 1e6)\n"
+    )
     print(f"threads {args.threads}, update threads {args.update_threads or args.threads}\n")
-    print("| macph maddpg | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |")
+    print(
+        "| macph maddpg | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |"
+    )
     print("|---|---|---|---|---|")
     for row in rows:
         print(row)

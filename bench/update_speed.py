@@ -49,7 +49,7 @@ def make_filled_buffer(replay_cfg, R: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     N, od, ad = SPEC.n_agents, SPEC.obs_dim, SPEC.act_dim
     chunk = 1000
-    for start in range(0, CAPACITY, chunk):
+    for _ in range(0, CAPACITY, chunk):
         obs = rng.standard_normal((chunk, R, N, od), dtype=np.float32)
         act = rng.dirichlet(np.ones(ad), size=(chunk, R, N)).astype(np.float32)
         rew = rng.standard_normal((chunk, R, N), dtype=np.float32)
@@ -68,9 +68,14 @@ def matmul_rate(R: int, reps: int = 30) -> float:
     """
     G = R * SPEC.n_agents
     shapes = [  # (rows, fan_in, fan_out)
-        (B, 69, 64), (B, 64, 64), (B, 64, 1),  # critic on [obs, act]
-        (3 * B, 18, 64), (3 * B, 64, 64), (3 * B, 64, 5),  # target actors on every batch's next obs
-        (B, 18, 64), (B, 64, 5),  # actor
+        (B, 69, 64),
+        (B, 64, 64),
+        (B, 64, 1),  # critic on [obs, act]
+        (3 * B, 18, 64),
+        (3 * B, 64, 64),
+        (3 * B, 64, 5),  # target actors on every batch's next obs
+        (B, 18, 64),
+        (B, 64, 5),  # actor
     ]
     total_flops, total_t = 0.0, 0.0
     for rows, fi, fo in shapes:
@@ -168,7 +173,9 @@ def main() -> None:
     for R in runs:
         print(f"best measured bmm rate at R={R} (G={3 * R} groups): {rates[R]:.1f} GFLOP/s")
     print()
-    print(f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}")
+    print(
+        f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}"
+    )
     for name, R, r in rows:
         ideal = r["gflop"] / rates[R] * 1e3
         print(

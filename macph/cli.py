@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 from typer.core import TyperCommand
@@ -58,7 +57,10 @@ def _config_help() -> str:
     from macph.training.config import TrainConfig
 
     rows = field_docs(TrainConfig)
-    lines = ["Config fields (set with --set KEY=VALUE or a YAML file; learner.* defaults shown for the macph preset):", ""]
+    lines = [
+        "Config fields (set with --set KEY=VALUE or a YAML file; learner.* defaults shown for the macph preset):",
+        "",
+    ]
     for name, default, doc in rows:
         lines.append(f"  {name} = {default}")
         if doc:
@@ -90,32 +92,61 @@ class _TrainCommand(TyperCommand):
 
 @app.command(help=TRAIN_HELP, cls=_TrainCommand)
 def train(
-    preset: Optional[str] = typer.Option(None, help="ddpg | maddpg | matd3 | mac | map | mah | macph | macph-td3 [default: macph]"),
-    scenario: Optional[str] = typer.Option(None, help="navigation | communication | navigation-ns | communication-ns [default: navigation]"),
-    runs: Optional[int] = typer.Option(None, help="Independent runs trained as one batch [default: 1]."),
-    episodes: Optional[int] = typer.Option(None, help="Training episodes per run [default: 60000]."),
-    seed: Optional[int] = typer.Option(None, help="Base seed [default: 0]."),
-    config: Optional[Path] = typer.Option(None, help="YAML file of config fields (nested or dotted keys)."),
-    set_: List[str] = typer.Option([], "--set", help="Override a config field: KEY=VALUE (dotted keys, e.g. learner.lr=0.005). Repeatable."),
-    out: Optional[Path] = typer.Option(None, help="Run directory [default: runs/<preset>-<scenario>]."),
-    resume: Optional[Path] = typer.Option(None, help="Continue the run in this directory from its checkpoint (--episodes may extend it)."),
+    preset: str | None = typer.Option(
+        None, help="ddpg | maddpg | matd3 | mac | map | mah | macph | macph-td3 [default: macph]"
+    ),
+    scenario: str | None = typer.Option(
+        None, help="navigation | communication | navigation-ns | communication-ns [default: navigation]"
+    ),
+    runs: int | None = typer.Option(None, help="Independent runs trained as one batch [default: 1]."),
+    episodes: int | None = typer.Option(None, help="Training episodes per run [default: 60000]."),
+    seed: int | None = typer.Option(None, help="Base seed [default: 0]."),
+    config: Path | None = typer.Option(None, help="YAML file of config fields (nested or dotted keys)."),
+    set_: list[str] = typer.Option(
+        [], "--set", help="Override a config field: KEY=VALUE (dotted keys, e.g. learner.lr=0.005). Repeatable."
+    ),
+    out: Path | None = typer.Option(None, help="Run directory [default: runs/<preset>-<scenario>]."),
+    resume: Path | None = typer.Option(
+        None, help="Continue the run in this directory from its checkpoint (--episodes may extend it)."
+    ),
     overwrite: bool = typer.Option(False, help="Replace a different run already in --out."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
     if resume is not None:
-        given = [flag for flag, value in (("--preset", preset), ("--scenario", scenario), ("--runs", runs),
-                                          ("--seed", seed), ("--config", config), ("--set", set_), ("--out", out),
-                                          ("--overwrite", overwrite)) if value]
+        given = [
+            flag
+            for flag, value in (
+                ("--preset", preset),
+                ("--scenario", scenario),
+                ("--runs", runs),
+                ("--seed", seed),
+                ("--config", config),
+                ("--set", set_),
+                ("--out", out),
+                ("--overwrite", overwrite),
+            )
+            if value
+        ]
         if given:
-            _fail(f"--resume continues the run recorded in {resume}; {', '.join(given)} would change it "
-                  f"(only --episodes may extend it); train a new run with --out instead")
+            _fail(
+                f"--resume continues the run recorded in {resume}; {', '.join(given)} would change it "
+                f"(only --episodes may extend it); train a new run with --out instead"
+            )
     try:
         from macph.training import run_training
 
         status, out_dir = run_training(
-            preset=preset, scenario=scenario, runs=runs, episodes=episodes, seed=seed,
-            config_file=config, overrides=_parse_sets(set_), out=out, resume=resume,
-            overwrite=overwrite, progress=progress,
+            preset=preset,
+            scenario=scenario,
+            runs=runs,
+            episodes=episodes,
+            seed=seed,
+            config_file=config,
+            overrides=_parse_sets(set_),
+            out=out,
+            resume=resume,
+            overwrite=overwrite,
+            progress=progress,
         )
     except _user_errors() as exc:
         _fail(exc)
@@ -148,7 +179,9 @@ def presets() -> None:
 def eval_(
     run: Path = typer.Argument(..., help="Run directory."),
     episodes: int = typer.Option(100, help="Greedy episodes per run."),
-    phase: Optional[int] = typer.Option(None, help="Phase index of the schedule (0 = before the first change) [default: the phase at the checkpoint]."),
+    phase: int | None = typer.Option(
+        None, help="Phase index of the schedule (0 = before the first change) [default: the phase at the checkpoint]."
+    ),
 ) -> None:
     try:
         from macph.training import evaluate_run
@@ -158,7 +191,9 @@ def eval_(
         result = evaluate_run(run, episodes=episodes, phase=phase)
     except _user_errors() as exc:
         _fail(exc)
-    typer.echo(f"greedy team return over {episodes} episodes, phase {result['phase']} (episode {result['checkpoint_episode']} checkpoint):")
+    typer.echo(
+        f"greedy team return over {episodes} episodes, phase {result['phase']} (episode {result['checkpoint_episode']} checkpoint):"
+    )
     for r, v in enumerate(result["per_run"]):
         typer.echo(f"  run {r}: {v:.3f}")
     typer.echo(f"  mean: {result['mean']:.3f}  std across runs: {result['std']:.3f}")
@@ -167,7 +202,7 @@ def eval_(
 @app.command(help="Write a GIF of a greedy episode of a run's checkpoint (one per phase for -ns scenarios).")
 def render(
     run: Path = typer.Argument(..., help="Run directory."),
-    out: Optional[Path] = typer.Option(None, help="Output folder [default: the run directory]."),
+    out: Path | None = typer.Option(None, help="Output folder [default: the run directory]."),
     seed: int = typer.Option(0, help="Seed of the rendered episode."),
     run_index: int = typer.Option(0, "--run-index", help="Which run of the batch to show."),
 ) -> None:
@@ -183,7 +218,7 @@ def render(
 
 @app.command(help="Run directories -> the paper's tables (Markdown, beside the paper's numbers) and figures.")
 def report(
-    runs: List[Path] = typer.Argument(..., help="Run directories (or folders that contain run directories)."),
+    runs: list[Path] = typer.Argument(..., help="Run directories (or folders that contain run directories)."),
     out: Path = typer.Option(Path("report"), help="Output folder."),
 ) -> None:
     try:
@@ -200,11 +235,15 @@ def report(
         typer.echo(str(f))
 
 
-@app.command(help="Compare two finished runs (or configurations): both means with 95% CIs, the difference with its CI, Welch's p and the verdict of 'A above B'.")
+@app.command(
+    help="Compare two finished runs (or configurations): both means with 95% CIs, the difference with its CI, Welch's p and the verdict of 'A above B'."
+)
 def compare(
     run_a: Path = typer.Argument(..., help="Run directory A."),
     run_b: Path = typer.Argument(..., help="Run directory B (same scenario and protocol)."),
-    window: Optional[int] = typer.Option(None, help="Evaluation points in the final window M (default: the paper's, 40 navigation / 20 communication)."),
+    window: int | None = typer.Option(
+        None, help="Evaluation points in the final window M (default: the paper's, 40 navigation / 20 communication)."
+    ),
     reps: int = typer.Option(2000, help="Bootstrap resamples."),
 ) -> None:
     try:
@@ -222,11 +261,19 @@ def compare(
     typer.echo(text)
 
 
-@app.command(help="REPRODUCTION.md: every claim of the paper with our numbers, 95% CIs, a verdict and the command behind it.")
+@app.command(
+    help="REPRODUCTION.md: every claim of the paper with our numbers, 95% CIs, a verdict and the command behind it."
+)
 def claims(
-    results: Path = typer.Argument(Path("results/scale1"), help="Folder of the scale-1 protocol runs (table2/, table3/, ...)."),
-    first_readings: Optional[Path] = typer.Option(Path("results/scale1-readings-v1"), help="Runs under the first readings, for the readings table."),
-    out: Path = typer.Option(Path("REPRODUCTION.md"), help="File to (re)write; its text above the generated marker is kept."),
+    results: Path = typer.Argument(
+        Path("results/scale1"), help="Folder of the scale-1 protocol runs (table2/, table3/, ...)."
+    ),
+    first_readings: Path | None = typer.Option(
+        Path("results/scale1-readings-v1"), help="Runs under the first readings, for the readings table."
+    ),
+    out: Path = typer.Option(
+        Path("REPRODUCTION.md"), help="File to (re)write; its text above the generated marker is kept."
+    ),
 ) -> None:
     try:
         from macph.experiments.reproduction import write_reproduction
@@ -240,46 +287,67 @@ def claims(
     typer.echo(str(path))
 
 
-@app.command(help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped.")
+@app.command(
+    help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped."
+)
 def reproduce(
-    target: str = typer.Argument(..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | all"),
-    scale: float = typer.Option(1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."),
+    target: str = typer.Argument(
+        ..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | all"
+    ),
+    scale: float = typer.Option(
+        1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."
+    ),
     out: Path = typer.Option(Path("results"), help="Folder for the run directories and the report."),
     runs: int = typer.Option(5, help="Runs per configuration (the paper: 5)."),
     jobs: int = typer.Option(1, help="Configurations trained at once in a local process pool."),
-    ray: bool = typer.Option(False, "--ray", help="Dispatch configurations as Ray tasks (needs `pip install macph[ray]`)."),
+    ray: bool = typer.Option(
+        False, "--ray", help="Dispatch configurations as Ray tasks (needs `pip install macph[ray]`)."
+    ),
     progress: bool = typer.Option(True, help="Show progress bars."),
-    only: str = typer.Option("", help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call."),
+    only: str = typer.Option(
+        "",
+        help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call.",
+    ),
 ) -> None:
     try:
         from macph.experiments.runner import reproduce as run_reproduce
 
         wanted = [w.strip() for w in only.split(",") if w.strip()] or None
-        files = run_reproduce(target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress,
-                              only=wanted)
+        files = run_reproduce(
+            target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress, only=wanted
+        )
     except _user_errors() as exc:
         _fail(exc)
     for f in files:
         typer.echo(str(f))
 
 
-@app.command(help="The small default job: MACPH on non-stationary navigation, 2 runs, change points scaled down; then a plot, a summary and GIFs.")
+@app.command(
+    help="The small default job: MACPH on non-stationary navigation, 2 runs, change points scaled down; then a plot, a summary and GIFs."
+)
 def demo(
     out: Path = typer.Option(Path("runs/demo"), help="Run directory."),
     episodes: int = typer.Option(6000, help="Episodes per run (change points at 1/2 and 3/4 of them)."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
     try:
-        from macph.training import run_training, render_run
+        from macph.training import render_run, run_training
 
         if episodes < 4:
             raise ValueError(f"--episodes must be >= 4, got {episodes}")
         cps = [episodes // 2, (3 * episodes) // 4]
         status, out_dir = run_training(
-            preset="macph", scenario="navigation-ns", runs=2, episodes=episodes, seed=0, config_file=None,
+            preset="macph",
+            scenario="navigation-ns",
+            runs=2,
+            episodes=episodes,
+            seed=0,
+            config_file=None,
             overrides={"change_points": cps, "eval_every": 100, "checkpoint_every": 500},
-            out=out, resume=out if (out / "checkpoint.pt").exists() else None,
-            overwrite=False, progress=progress,
+            out=out,
+            resume=out if (out / "checkpoint.pt").exists() else None,
+            overwrite=False,
+            progress=progress,
         )
         if status == "done":
             from macph.experiments.plots import draw_run_curve

@@ -113,9 +113,7 @@ def from_dict(cls: type, data: dict, path: str = "") -> Any:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"{path}." if path else ""
-        raise ConfigError(
-            f"unknown config key {where}{unknown[0]!s}; valid keys here: {', '.join(sorted(fields))}"
-        )
+        raise ConfigError(f"unknown config key {where}{unknown[0]!s}; valid keys here: {', '.join(sorted(fields))}")
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _coerce(value, hints[name], f"{path}.{name}" if path else name)

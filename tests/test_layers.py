@@ -6,8 +6,18 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "macph"
-RANK = {"cli": 4, "experiments": 3, "training": 2, "learner": 1, "envs": 1,
-        "buffers": 0, "metrics": 0, "spec": 0, "configs": 0, "provenance": 0}
+RANK = {
+    "cli": 4,
+    "experiments": 3,
+    "training": 2,
+    "learner": 1,
+    "envs": 1,
+    "buffers": 0,
+    "metrics": 0,
+    "spec": 0,
+    "configs": 0,
+    "provenance": 0,
+}
 """A layer may import only layers of lower rank (and itself); learner and envs never meet."""
 
 
@@ -45,5 +55,6 @@ def test_imports_run_downward() -> None:
 
 def test_every_layer_is_ranked() -> None:
     names = {p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__"} | {
-        p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+        p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()
+    }
     assert names <= set(RANK), sorted(names - set(RANK))

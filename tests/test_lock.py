@@ -28,7 +28,11 @@ def _locked() -> dict[str, tuple[Version, int, bool]]:
     for block in re.split(r"\n(?=[A-Za-z0-9])", text):
         m = re.match(r"([A-Za-z0-9._-]+)==(\S+)", block)
         if m:
-            out[canonicalize_name(m[1])] = (Version(m[2]), block.count("--hash=sha256:"), "macph (pyproject.toml)" in block)
+            out[canonicalize_name(m[1])] = (
+                Version(m[2]),
+                block.count("--hash=sha256:"),
+                "macph (pyproject.toml)" in block,
+            )
     return out
 
 
@@ -38,7 +42,9 @@ def test_every_declared_dependency_is_locked_inside_its_range() -> None:
         name = canonicalize_name(req.name)
         assert name in locked, f"{req} is declared in pyproject.toml but missing from the lock: run make lock"
         version, hashes, _ = locked[name]
-        assert req.specifier.contains(version, prereleases=True), f"lock pins {name}=={version} outside {req}: run make lock"
+        assert req.specifier.contains(version, prereleases=True), (
+            f"lock pins {name}=={version} outside {req}: run make lock"
+        )
         assert hashes >= 1, f"{name} has no hash in the lock"
 
 

@@ -135,9 +135,7 @@ class ReplayBuffer(ABC):
         self._data = torch.from_numpy(self._np)  # shares memory with self._np
         self._ptr = 0  # next slot to write (the same in every run: runs add in lockstep)
         self._size = 0
-        self._rng = np.random.Generator(
-            np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(_STREAM_KEY,)))
-        )
+        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(_STREAM_KEY,))))
 
     # ------------------------------------------------------------------ size and memory
     def __len__(self) -> int:
@@ -184,7 +182,7 @@ class ReplayBuffer(ABC):
         self._size = min(self._size + 1, self.capacity)
         self._on_add()
 
-    def _on_add(self) -> None:
+    def _on_add(self) -> None:  # noqa: B027 - a hook, a no-op by default
         """Hook for priority bookkeeping after a slot was written."""
 
     # ------------------------------------------------------------------ sampling
@@ -214,7 +212,7 @@ class ReplayBuffer(ABC):
         indices, weights = self._draw(int(batch_size), float(beta))
         return self._gather(indices, weights)
 
-    def _check_batch_size(self, batch_size: int) -> None:
+    def _check_batch_size(self, batch_size: int) -> None:  # noqa: B027 - a hook, a no-op by default
         """Kind-specific batch-size checks."""
 
     @abstractmethod
@@ -240,7 +238,9 @@ class ReplayBuffer(ABC):
         def own(name: str) -> torch.Tensor:
             # The learning agent's own scalar: element (row, column start + i) of the flat storage.
             col = self._cols[name][0].start + np.arange(N, dtype=np.int64)[None, :, None]
-            return self._data.view(-1).take(torch.from_numpy((rows.reshape(R, L, B) * F + col).reshape(-1))).view(R, N, B)
+            return (
+                self._data.view(-1).take(torch.from_numpy((rows.reshape(R, L, B) * F + col).reshape(-1))).view(R, N, B)
+            )
 
         def spread(x: np.ndarray, dtype: type) -> torch.Tensor:
             t = torch.from_numpy(np.ascontiguousarray(x, dtype=dtype))
@@ -257,7 +257,7 @@ class ReplayBuffer(ABC):
         )
 
     # ------------------------------------------------------------------ priorities
-    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:  # noqa: B027 - uniform: no-op
         """Set new priorities from absolute TD errors (``[R, N, B]`` each; no-op for uniform)."""
 
     # ------------------------------------------------------------------ checkpoints
@@ -486,7 +486,9 @@ class PrioritisedReplay(ReplayBuffer):
             raise ValueError("update_priorities: td_abs must be finite")
         if self.groups != N:  # one shared draw per run: the agents' rows are the same slots
             if not np.array_equal(idx, np.broadcast_to(idx[:, :1], idx.shape)):
-                raise ValueError("update_priorities: with groups=1 every agent's indices must be the run's one shared draw")
+                raise ValueError(
+                    "update_priorities: with groups=1 every agent's indices must be the run's one shared draw"
+                )
             idx, td = idx[:, :1], np.abs(td).max(axis=1, keepdims=True)
         return idx.astype(np.int64), td
 
@@ -574,8 +576,20 @@ class CompositeReplay(PrioritisedReplay):
         recent_weight: str = "joint",
         staging: bool = False,
     ) -> None:
-        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, alpha=alpha, eps=eps, groups=groups,
-                         weight_norm=weight_norm, priority_clip=priority_clip, new_priority=new_priority)
+        super().__init__(
+            num_runs,
+            n_agents,
+            obs_dim,
+            act_dim,
+            capacity,
+            seed,
+            alpha=alpha,
+            eps=eps,
+            groups=groups,
+            weight_norm=weight_norm,
+            priority_clip=priority_clip,
+            new_priority=new_priority,
+        )
         if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
             raise ValueError(f"recent must be a positive int, got {recent!r}")
         if recent >= self.capacity:
@@ -708,13 +722,23 @@ def make_buffer(
     ``groups``: sampling groups per run (``LearnerConfig.agent_groups``; default ``n_agents``).
     """
     common = dict(
-        num_runs=num_runs, n_agents=n_agents, obs_dim=obs_dim, act_dim=act_dim, capacity=cfg.capacity, seed=seed,
+        num_runs=num_runs,
+        n_agents=n_agents,
+        obs_dim=obs_dim,
+        act_dim=act_dim,
+        capacity=cfg.capacity,
+        seed=seed,
         groups=groups,
     )
     if cfg.kind == "uniform":
         return UniformReplay(**common)
-    per = dict(alpha=cfg.alpha, eps=cfg.eps, weight_norm=cfg.weight_norm, priority_clip=cfg.priority_clip,
-               new_priority=cfg.new_priority)
+    per = dict(
+        alpha=cfg.alpha,
+        eps=cfg.eps,
+        weight_norm=cfg.weight_norm,
+        priority_clip=cfg.priority_clip,
+        new_priority=cfg.new_priority,
+    )
     if cfg.kind == "prioritised":
         return PrioritisedReplay(**common, **per)
     if cfg.kind == "composite":

@@ -181,9 +181,7 @@ class SumTree:
         """
         leaves = np.asarray(leaves, dtype=np.float64)
         if leaves.ndim != 2 or leaves.shape[0] != self.num_trees or leaves.shape[1] > self.capacity:
-            raise ValueError(
-                f"leaves must be [num_trees={self.num_trees}, n <= {self.capacity}], got {leaves.shape}"
-            )
+            raise ValueError(f"leaves must be [num_trees={self.num_trees}, n <= {self.capacity}], got {leaves.shape}")
         if not np.all(np.isfinite(leaves)) or np.any(leaves < 0):
             raise ValueError("sum-tree values must be finite and >= 0")
         n = leaves.shape[1]
@@ -222,9 +220,7 @@ class SumTree:
         node -= base
         return node - self.n_leaves
 
-    def stratified_sample(
-        self, k: int, rng: np.random.Generator, n_filled: int | np.ndarray
-    ) -> np.ndarray:
+    def stratified_sample(self, k: int, rng: np.random.Generator, n_filled: int | np.ndarray) -> np.ndarray:
         """Draw ``k`` slots per tree with probability proportional to the leaves, stratified.
 
         Tree t's total is split into k equal segments and one mass is drawn uniformly in each

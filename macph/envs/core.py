@@ -91,7 +91,6 @@ class CounterRNG:
         return np.minimum((self.uniform(0.0, 1.0, n) * high).astype(np.int64), high - 1)
 
 
-
 @dataclass(frozen=True)
 class _View:
     """Pickled stand-in for an array attribute that is a view of another attribute of the object."""

@@ -449,7 +449,9 @@ def evaluate(
     return out
 
 
-def evaluate_phases(policy: Policy, scenario: str, episodes: int, seed: int, **kwargs: Any) -> dict[int, dict[str, Any]]:
+def evaluate_phases(
+    policy: Policy, scenario: str, episodes: int, seed: int, **kwargs: Any
+) -> dict[int, dict[str, Any]]:
     """:func:`evaluate` in every phase of the scenario's schedule (one phase for the standard scenarios)."""
     n = len(make_vec_env(scenario, 1, seed, **{k: v for k, v in kwargs.items() if k != "batch_size"}).schedule.phases)
     return {k: evaluate(policy, scenario, episodes, seed, phase=k, **kwargs) for k in range(n)}
@@ -491,9 +493,18 @@ def tune_gains(
     table = {}
     for kp in kp_grid:
         for kd in kd_grid:
-            table[(float(kp), float(kd))] = evaluate(cls(kp, kd, action_set), scenario, episodes, seed, **env_kwargs)["mean"]
+            table[(float(kp), float(kd))] = evaluate(cls(kp, kd, action_set), scenario, episodes, seed, **env_kwargs)[
+                "mean"
+            ]
     best = max(table, key=table.get)
-    return {"scenario": scenario, "seed": seed, "episodes": episodes, "best": best, "best_mean": table[best], "table": table}
+    return {
+        "scenario": scenario,
+        "seed": seed,
+        "episodes": episodes,
+        "best": best,
+        "best_mean": table[best],
+        "table": table,
+    }
 
 
 def _policies(base: str, seed: int) -> list[tuple[str, Policy]]:
@@ -552,7 +563,11 @@ def load_references(path: str | None = None) -> dict[tuple[str, int, str, str], 
     import json
     from pathlib import Path
 
-    p = Path(path) if path is not None else Path(__file__).resolve().parents[2] / "results" / "references" / "references.json"
+    p = (
+        Path(path)
+        if path is not None
+        else Path(__file__).resolve().parents[2] / "results" / "references" / "references.json"
+    )
     rows = json.loads(p.read_text())["rows"]
     return {(r["scenario"], r["phase"], r["policy"], r["convention"]): r for r in rows if r["variant"] == "default"}
 
@@ -575,7 +590,9 @@ def _main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.cmd == "tune":
         res = tune_gains(a.scenario, action_set=a.action_set, convention=a.convention)
-        print(f"{a.scenario} ({a.action_set}, {a.convention}), tuning seed {res['seed']}, {res['episodes']} episodes per pair")
+        print(
+            f"{a.scenario} ({a.action_set}, {a.convention}), tuning seed {res['seed']}, {res['episodes']} episodes per pair"
+        )
         for (kp, kd), v in sorted(res["table"].items(), key=lambda kv: -kv[1])[: a.top]:
             print(f"  kp={kp:g} kd={kd:g}: {v:.3f}")
         print(f"best: kp={res['best'][0]:g} kd={res['best'][1]:g} ({res['best_mean']:.3f})")

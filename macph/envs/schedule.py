@@ -8,8 +8,9 @@ an episode. Agents are never told the phase or the change points.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class Phase:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Phase":
+    def from_dict(cls, d: dict[str, Any]) -> Phase:
         """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
         known = {f for f in cls.__dataclass_fields__}
         extra = set(d) - known
@@ -195,7 +196,7 @@ class Schedule:
 
     # -- construction ------------------------------------------------------------------------------
     @classmethod
-    def stationary(cls, phase: Phase | None = None, seed: int = 0) -> "Schedule":
+    def stationary(cls, phase: Phase | None = None, seed: int = 0) -> Schedule:
         """A schedule with one phase forever (the standard scenarios)."""
         return cls((), (phase or Phase(),), seed)
 
@@ -206,7 +207,7 @@ class Schedule:
         n_episodes: int,
         seed: int,
         phases: Sequence[Phase] = (Phase(0), Phase(2)),
-    ) -> "Schedule":
+    ) -> Schedule:
         """Random change points: every episode ``1 <= e < n_episodes`` starts a new phase with
         probability ``hazard`` (independently), reproducible from ``seed``.
 
@@ -224,7 +225,7 @@ class Schedule:
         cps = tuple(int(e) for e in np.flatnonzero(draws) + 1)
         return cls(cps, tuple(phases[k % len(phases)] for k in range(len(cps) + 1)), int(seed))
 
-    def scaled(self, f: float) -> "Schedule":
+    def scaled(self, f: float) -> Schedule:
         """The same schedule with change points scaled by ``f`` (rounded, >= 1, kept strictly increasing)."""
         if not (isinstance(f, (int, float)) and f > 0 and math.isfinite(f)):
             raise _bad("f", f, "must be a finite number > 0")
@@ -243,7 +244,7 @@ class Schedule:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Schedule":
+    def from_dict(cls, d: dict[str, Any]) -> Schedule:
         """Inverse of :meth:`to_dict`."""
         extra = set(d) - {"change_points", "phases", "seed"}
         if extra:

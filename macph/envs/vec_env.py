@@ -46,7 +46,7 @@ class WorldState:
     rng_counter: np.ndarray
     """uint64 ``[W]``: random draws consumed per world."""
 
-    def copy(self) -> "WorldState":
+    def copy(self) -> WorldState:
         """Deep copy."""
         return WorldState(**{f.name: _copy(getattr(self, f.name)) for f in fields(self)})
 
@@ -187,7 +187,6 @@ class VecEnv:
     def set_state(self, state: WorldState) -> None:
         """Put every world into ``state`` (shapes must match this env)."""
         w = self.world
-        N, L = w.N, w.L
         for name, arr, shape in (
             ("positions", state.positions, w.pos.shape),
             ("velocities", state.velocities, w.vel.shape),

@@ -151,8 +151,9 @@ TABLE3 = PaperTable(
 )
 
 
-def _ns(algorithm: str, cps: tuple[int, int], stages: tuple[tuple[float, float, int | None], ...],
-        rate: float) -> PaperStageRow:
+def _ns(
+    algorithm: str, cps: tuple[int, int], stages: tuple[tuple[float, float, int | None], ...], rate: float
+) -> PaperStageRow:
     starts = (0, *cps)
     return PaperStageRow(
         algorithm,

@@ -8,9 +8,9 @@ wrote. Std bands are the standard deviation across runs (population, ``ddof=0``)
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -274,7 +274,14 @@ def plot_heatmaps(
                 v = g[i, j]
                 # Both ends of BrBG are dark: white text there, black in the pale middle.
                 t = 0.5 if np.isnan(v) or hi == lo else (v - lo) / (hi - lo)
-                ax.text(j, i, "n/a" if np.isnan(v) else f"{v:.2f}", ha="center", va="center", fontsize=8,
-                        color="white" if abs(t - 0.5) > 0.3 else "black")
+                ax.text(
+                    j,
+                    i,
+                    "n/a" if np.isnan(v) else f"{v:.2f}",
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="white" if abs(t - 0.5) > 0.3 else "black",
+                )
         fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     return _save(fig, path)

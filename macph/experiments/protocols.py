@@ -104,16 +104,22 @@ def _readings(scenario: str, episodes: int, window: int, table: str) -> Protocol
         Job(f"{scenario}-macph-{name}", "macph", scenario, episodes, dict(over))
         for name, over in ALTERNATIVE_READINGS.items()
     )
-    return Protocol(f"readings-{scenario}", f"MACPH under each alternative reading, {scenario} ({table}'s protocol)",
-                    jobs, window)
+    return Protocol(
+        f"readings-{scenario}", f"MACPH under each alternative reading, {scenario} ({table}'s protocol)", jobs, window
+    )
 
 
 PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
     "table4": _table(
-        "table4", "Non-stationary navigation (Table 4, Figure 9)", "navigation-ns", 80_000, 40, BASELINES,
-        PAPER_CHANGE_POINTS["navigation-ns"]
+        "table4",
+        "Non-stationary navigation (Table 4, Figure 9)",
+        "navigation-ns",
+        80_000,
+        40,
+        BASELINES,
+        PAPER_CHANGE_POINTS["navigation-ns"],
     ),
     "table5": _table(
         "table5",

@@ -45,10 +45,11 @@ import dataclasses
 import json
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import yaml
@@ -76,6 +77,7 @@ _FINE_RATIO = 5  # the paper: curves every 500 episodes, zoomed views every 100
 def default_fine_every(eval_every: int) -> int:
     """Largest divisor of ``eval_every`` that is at most ``eval_every / 5`` (500 -> 100), else 1."""
     return max((d for d in range(1, eval_every // _FINE_RATIO + 1) if eval_every % d == 0), default=1)
+
 
 _REQUIRED = ("preset", "scenario", "runs", "episodes")
 
@@ -195,9 +197,7 @@ def _check_returns(returns: np.ndarray, runs: int, episodes: int, where: Path) -
     if arr.shape[0] != runs:
         raise ValueError(f"{where}: returns has {arr.shape[0]} rows but config says runs={runs}")
     if arr.shape[1] > episodes:
-        raise ValueError(
-            f"{where}: returns has {arr.shape[1]} episodes but config says episodes={episodes}"
-        )
+        raise ValueError(f"{where}: returns has {arr.shape[1]} episodes but config says episodes={episodes}")
     return arr.astype(np.float32, copy=False)
 
 

@@ -25,17 +25,16 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
-from macph.experiments import paper
-from macph.experiments import plots
-from macph.experiments.records import RunRecord, load_record
+from macph.experiments import paper, plots
 from macph.experiments.compare import run_scores
-from macph.metrics.intervals import Interval, interval
+from macph.experiments.records import RunRecord, load_record
 from macph.metrics import (
     StageMetrics,
     converged_episode,
@@ -46,6 +45,7 @@ from macph.metrics import (
     stability_std,
     stage_metrics,
 )
+from macph.metrics.intervals import Interval, interval
 
 __all__ = [
     "SWEEP_KEYS",
@@ -93,14 +93,20 @@ row, labelled with the differences, and gets no paper number beside it."""
 def record_readings(rec: RunRecord) -> tuple[tuple[str, Any], ...]:
     """``(short key, value)`` for every reading in which ``rec`` differs from the design's."""
     kind = rec.get("learner.replay.kind")
-    active = {"composite": kind == "composite", "prioritised": kind in ("prioritised", "composite"),
-              "param_noise": rec.get("learner.exploration") == "param_noise", "always": True}
+    active = {
+        "composite": kind == "composite",
+        "prioritised": kind in ("prioritised", "composite"),
+        "param_noise": rec.get("learner.exploration") == "param_noise",
+        "always": True,
+    }
     out = []
     for key, (design, legacy, when) in READING_KEYS.items():
         value = rec.get(key, legacy)
         if active[when] and value != design:
             out.append((key.removeprefix("learner."), value))
     return tuple(out)
+
+
 _PAPER_DEFAULTS = {
     RECENT_KEY: paper.DEFAULT_RECENT,
     SIGMA0_KEY: paper.DEFAULT_SIGMA0,
@@ -155,8 +161,11 @@ class Group:
         return dict(self.sweep).get(key)
 
     def sweep_label(self, keys: Iterable[str] = SWEEP_KEYS) -> str:
-        parts = [f"{_SHORT[k]}={v:g}" if isinstance(v, (int, float)) else f"{_SHORT[k]}={v}"
-                 for k, v in self.sweep if k in set(keys)]
+        parts = [
+            f"{_SHORT[k]}={v:g}" if isinstance(v, (int, float)) else f"{_SHORT[k]}={v}"
+            for k, v in self.sweep
+            if k in set(keys)
+        ]
         return ", ".join(parts)
 
     def at_paper_defaults(self, keys: Iterable[str]) -> bool:
@@ -172,9 +181,7 @@ def _close(a: Any, b: Any) -> bool:
         return a == b
 
 
-def group_records(
-    records: Iterable[RunRecord], target: str | None = None, window: int | None = None
-) -> list[Group]:
+def group_records(records: Iterable[RunRecord], target: str | None = None, window: int | None = None) -> list[Group]:
     """Group records by configuration (see the module docstring); order of first appearance.
 
     Args:
@@ -188,8 +195,17 @@ def group_records(
         sweep = tuple((k, rec.get(k)) for k in SWEEP_KEYS if rec.get(k) is not None)
         exp = target if target is not None else rec.config.get("experiment")
         shared = bool(rec.get(SHARED_KEY))
-        key = (rec.scenario, rec.preset, sweep, rec.change_points, rec.eval_every, rec.fine_every, exp, shared,
-               record_readings(rec))
+        key = (
+            rec.scenario,
+            rec.preset,
+            sweep,
+            rec.change_points,
+            rec.eval_every,
+            rec.fine_every,
+            exp,
+            shared,
+            record_readings(rec),
+        )
         buckets.setdefault(key, []).append(rec)
     groups = []
     for (scenario, preset, sweep, cps, every, fine, exp, shared, readings), recs in buckets.items():
@@ -220,6 +236,7 @@ _SCENARIO_ORDER = ("navigation", "communication", "navigation-ns", "communicatio
 
 def _order(groups: Iterable[Group]) -> list[Group]:
     """The paper's row order (baselines, ablations, MACPH), then unknown presets; stable otherwise."""
+
     def key(g: Group) -> tuple[int, str]:
         a = g.algorithm
         return (_PRESET_ORDER.index(a) if a in _PRESET_ORDER else len(_PRESET_ORDER), a)
@@ -253,7 +270,10 @@ def _figure_window(g: Group) -> int:
 
 def _row_label(g: Group, siblings: Sequence[Group]) -> str:
     # Name the sweep values only when the preset appears more than once in this table.
-    if sum(1 for s in siblings if s.preset == g.preset and s.shared == g.shared and s.readings == g.readings) > 1 and g.sweep:
+    if (
+        sum(1 for s in siblings if s.preset == g.preset and s.shared == g.shared and s.readings == g.readings) > 1
+        and g.sweep
+    ):
         return f"{g.algorithm} ({g.sweep_label()})"
     return g.algorithm
 
@@ -306,8 +326,11 @@ def _greedy(g: Group, windows: Sequence[tuple[int, int]]) -> list[float | None]:
         with open(path, newline="") as fh:
             rows = list(csv.DictReader(fh))
         for k, (lo, hi) in enumerate(windows):
-            vals = [float(r["greedy_mean"]) for r in rows
-                    if r.get("greedy_mean") not in (None, "") and lo < int(r["episode"]) <= hi]
+            vals = [
+                float(r["greedy_mean"])
+                for r in rows
+                if r.get("greedy_mean") not in (None, "") and lo < int(r["episode"]) <= hi
+            ]
             if not vals:
                 return [None] * len(windows)
             per_window[k].append(float(np.mean(vals)))
@@ -413,23 +436,48 @@ def nonstationary_rows(
         ref = _paper_ref(table, g, mine)
         label = _row_label(g, mine)
         if not g.complete:
-            rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, (), None, (), ref,
-                                         f"incomplete: {g.episodes_done}/{g.episodes} episodes"))
+            rows.append(
+                NonStationaryRow(
+                    label,
+                    g.algorithm,
+                    g.runs,
+                    m,
+                    g.change_points,
+                    (),
+                    None,
+                    (),
+                    ref,
+                    f"incomplete: {g.episodes_done}/{g.episodes} episodes",
+                )
+            )
             continue
         try:
             stages = stage_metrics(g.returns, g.change_points, m * g.eval_every, g.eval_every, g.fine_every)
         except ValueError as exc:
-            rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, (), None, (), ref,
-                                         str(exc)))
+            rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, (), None, (), ref, str(exc)))
             continue
-        rate = (performance_change_rate(stages[0].mean, stages[-1].mean)
-                if len(stages) >= 2 and stages[0].mean != 0 else None)
+        rate = (
+            performance_change_rate(stages[0].mean, stages[-1].mean)
+            if len(stages) >= 2 and stages[0].mean != 0
+            else None
+        )
         per_run = run_scores(g.returns, g.eval_every, m, g.change_points)
         windows = [(st.window_start, st.stop) for st in stages]
-        rows.append(NonStationaryRow(label, g.algorithm, g.runs, m, g.change_points, tuple(stages), rate,
-                                     tuple(_recoveries(g, stages, fractions)), ref,
-                                     stage_cis=tuple(_ci(v) for v in per_run.values()),
-                                     stage_greedy=tuple(_greedy(g, windows))))
+        rows.append(
+            NonStationaryRow(
+                label,
+                g.algorithm,
+                g.runs,
+                m,
+                g.change_points,
+                tuple(stages),
+                rate,
+                tuple(_recoveries(g, stages, fractions)),
+                ref,
+                stage_cis=tuple(_ci(v) for v in per_run.values()),
+                stage_greedy=tuple(_greedy(g, windows)),
+            )
+        )
     return rows
 
 
@@ -547,10 +595,12 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return [line(header), "|" + "|".join("---" for _ in header) + "|", *(line(r) for r in rows)]
 
 
-_CI_NOTE = ("95% CI: of the mean over runs of each run's window mean (rliable stratified bootstrap, 2,000 "
-            "resamples), not the standard deviation. Standard deviation: the paper's stability σ̄ (Eq. 21) over "
-            "the window's points of the run-averaged curve. Greedy: 10 noise-free episodes per evaluation point "
-            "(clean actor, soft actions), averaged over the window's points and the runs; - where not logged.")
+_CI_NOTE = (
+    "95% CI: of the mean over runs of each run's window mean (rliable stratified bootstrap, 2,000 "
+    "resamples), not the standard deviation. Standard deviation: the paper's stability σ̄ (Eq. 21) over "
+    "the window's points of the run-averaged curve. Greedy: 10 noise-free episodes per evaluation point "
+    "(clean actor, soft actions), averaged over the window's points and the runs; - where not logged."
+)
 
 
 _REF_POLICIES = ("scripted", "oracle", "random", "noop")
@@ -581,13 +631,26 @@ def _reference_lines(scenario: str, phases: Sequence[int]) -> list[str]:
     for ph in phases:
         refs = _references(scenario, ph)
         for name, r in refs.items():
-            rows.append([f"{name} (reference)", "-" if len(phases) == 1 else ("no obstacles" if ph == 0 else "obstacles"),
-                         _f(r["mean"]), f"[{r['ci_low']:.2f}, {r['ci_high']:.2f}]", str(r["episodes"]), _normalised(r["mean"], refs)])
+            rows.append(
+                [
+                    f"{name} (reference)",
+                    "-" if len(phases) == 1 else ("no obstacles" if ph == 0 else "obstacles"),
+                    _f(r["mean"]),
+                    f"[{r['ci_low']:.2f}, {r['ci_high']:.2f}]",
+                    str(r["episodes"]),
+                    _normalised(r["mean"], refs),
+                ]
+            )
     if not rows:
         return []
-    return ["", "Reference policies (not learners; `docs/references.md`), 95% CI over episodes:", "",
-            *_table(["Policy", "Phase", "Average Reward", "95% CI", "Episodes", "Normalised"], rows),
-            "", "Normalised = (reward − random) / (scripted − random) of the same scenario and phase."]
+    return [
+        "",
+        "Reference policies (not learners; `docs/references.md`), 95% CI over episodes:",
+        "",
+        *_table(["Policy", "Phase", "Average Reward", "95% CI", "Episodes", "Normalised"], rows),
+        "",
+        "Normalised = (reward − random) / (scripted − random) of the same scenario and phase.",
+    ]
 
 
 def _iv(iv: Interval | None) -> str:
@@ -598,18 +661,49 @@ def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
     table = paper.standard_table(scenario)
     title = f"{table.name} — {scenario}" if table else scenario
     ms = sorted({r.window for r in rows})
-    lines = [f"## {title} (standard)", "",
-             f"Final window M = {', '.join(map(str, ms))} evaluation points; ours = mean over the runs listed.", ""]
+    lines = [
+        f"## {title} (standard)",
+        "",
+        f"Final window M = {', '.join(map(str, ms))} evaluation points; ours = mean over the runs listed.",
+        "",
+    ]
     body = []
     refs = _references(scenario, 0)
     for r in rows:
         p = r.paper
-        body.append([r.label, _f(r.mean), _iv(r.ci), _normalised(r.mean, refs), _f(r.std), _ep(r.converged_episode),
-                     _f(r.greedy), _f(p.mean if p else None), _f(p.std if p else None),
-                     _ep(p.converged_episode if p else None), str(r.runs), r.note])
-    lines += _table(["Algorithm", "Average Reward", "95% CI", "Normalised", "Standard Deviation", "Converged Episodes",
-                     "Greedy", "Average Reward (paper)", "Standard Deviation (paper)", "Converged Episodes (paper)",
-                     "Runs", "Note"], body)
+        body.append(
+            [
+                r.label,
+                _f(r.mean),
+                _iv(r.ci),
+                _normalised(r.mean, refs),
+                _f(r.std),
+                _ep(r.converged_episode),
+                _f(r.greedy),
+                _f(p.mean if p else None),
+                _f(p.std if p else None),
+                _ep(p.converged_episode if p else None),
+                str(r.runs),
+                r.note,
+            ]
+        )
+    lines += _table(
+        [
+            "Algorithm",
+            "Average Reward",
+            "95% CI",
+            "Normalised",
+            "Standard Deviation",
+            "Converged Episodes",
+            "Greedy",
+            "Average Reward (paper)",
+            "Standard Deviation (paper)",
+            "Converged Episodes (paper)",
+            "Runs",
+            "Note",
+        ],
+        body,
+    )
     lines += ["", _CI_NOTE]
     lines += _reference_lines(scenario, [0])
     return lines + [""]
@@ -618,9 +712,13 @@ def _standard_section(scenario: str, rows: Sequence[StandardRow]) -> list[str]:
 def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> list[str]:
     table = paper.nonstationary_table(scenario)
     title = f"{table.name} — {scenario}" if table else scenario
-    lines = [f"## {title} (non-stationary)", "",
-             "Stage windows = the last M·eval_every episodes of each stage; converged episodes read on the "
-             "fine curve; Perf. Change Rate = (r̄_last − r̄_first)/|r̄_first|·100.", ""]
+    lines = [
+        f"## {title} (non-stationary)",
+        "",
+        "Stage windows = the last M·eval_every episodes of each stage; converged episodes read on the "
+        "fine curve; Perf. Change Rate = (r̄_last − r̄_first)/|r̄_first|·100.",
+        "",
+    ]
     body = []
     for r in rows:
         if not r.stages:
@@ -629,27 +727,67 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
             if not pst:
                 body.append([r.label, "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", "-", str(r.runs), r.note])
             for i, ps in enumerate(pst):
-                body.append([r.label if i == 0 else "", _ep(ps.change_point), "-", "-", "-", "-", "-", "-",
-                             "-" if i == 0 else "",
-                             _f(ps.mean), _f(ps.std), _ep(ps.converged_episode),
-                             _pct(r.paper.perf_change_rate) if i == 0 and r.paper else "",
-                             str(r.runs) if i == 0 else "", r.note if i == 0 else ""])
+                body.append(
+                    [
+                        r.label if i == 0 else "",
+                        _ep(ps.change_point),
+                        "-",
+                        "-",
+                        "-",
+                        "-",
+                        "-",
+                        "-",
+                        "-" if i == 0 else "",
+                        _f(ps.mean),
+                        _f(ps.std),
+                        _ep(ps.converged_episode),
+                        _pct(r.paper.perf_change_rate) if i == 0 and r.paper else "",
+                        str(r.runs) if i == 0 else "",
+                        r.note if i == 0 else "",
+                    ]
+                )
             continue
         for i, s in enumerate(r.stages):
             ps = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
-            body.append([
-                r.label if i == 0 else "", _ep(s.start), _f(s.mean),
-                _iv(r.stage_cis[i] if i < len(r.stage_cis) else None), _normalised(s.mean, _references(scenario, i % 2)),
-                _f(s.std), _ep(s.converged_episode),
-                _f(r.stage_greedy[i] if i < len(r.stage_greedy) else None),
-                _pct(r.perf_change_rate) if i == 0 else "",
-                _f(ps.mean if ps else None), _f(ps.std if ps else None), _ep(ps.converged_episode if ps else None),
-                (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
-                str(r.runs) if i == 0 else "", r.note if i == 0 else "",
-            ])
-    lines += _table(["Algorithm", "Change Point", "Average Reward", "95% CI", "Normalised", "Standard Dev.",
-                     "Converged Episodes", "Greedy", "Perf. Change Rate", "Average Reward (paper)", "Standard Dev. (paper)",
-                     "Converged Episodes (paper)", "Perf. Change Rate (paper)", "Runs", "Note"], body)
+            body.append(
+                [
+                    r.label if i == 0 else "",
+                    _ep(s.start),
+                    _f(s.mean),
+                    _iv(r.stage_cis[i] if i < len(r.stage_cis) else None),
+                    _normalised(s.mean, _references(scenario, i % 2)),
+                    _f(s.std),
+                    _ep(s.converged_episode),
+                    _f(r.stage_greedy[i] if i < len(r.stage_greedy) else None),
+                    _pct(r.perf_change_rate) if i == 0 else "",
+                    _f(ps.mean if ps else None),
+                    _f(ps.std if ps else None),
+                    _ep(ps.converged_episode if ps else None),
+                    (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
+                    str(r.runs) if i == 0 else "",
+                    r.note if i == 0 else "",
+                ]
+            )
+    lines += _table(
+        [
+            "Algorithm",
+            "Change Point",
+            "Average Reward",
+            "95% CI",
+            "Normalised",
+            "Standard Dev.",
+            "Converged Episodes",
+            "Greedy",
+            "Perf. Change Rate",
+            "Average Reward (paper)",
+            "Standard Dev. (paper)",
+            "Converged Episodes (paper)",
+            "Perf. Change Rate (paper)",
+            "Runs",
+            "Note",
+        ],
+        body,
+    )
     lines += ["", _CI_NOTE, "Stages 1 and 3 are normalised by the references without obstacles, stage 2 with them."]
     lines += _reference_lines(scenario, [0, 1])
     rec_rows: list[list[str]] = []
@@ -664,14 +802,22 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
             keyed.setdefault((rc.change_point, rc.reference_stage), {})[rc.fraction] = rc.episodes
         for (cp, ref), by_f in keyed.items():
             level = next(x.reference_level for x in r.recoveries if (x.change_point, x.reference_stage) == (cp, ref))
-            rec_rows.append([r.label, _ep(cp), f"stage {ref + 1}", _f(level)]
-                            + [("not recovered" if by_f.get(f) is None else _ep(by_f[f])) for f in fractions])
+            rec_rows.append(
+                [r.label, _ep(cp), f"stage {ref + 1}", _f(level)]
+                + [("not recovered" if by_f.get(f) is None else _ep(by_f[f])) for f in fractions]
+            )
     if rec_rows:
-        lines += ["", "Recovery after each change point: episodes until the run-averaged fine curve first "
-                  "regains the reference stage's final-window mean (target = ref − (1 − fraction)·|ref|), "
-                  "searched up to the next change point.", ""]
-        lines += _table(["Algorithm", "Change Point", "Reference", "Reference Level"]
-                        + [f"Recovery ({f:.0%})" for f in fractions], rec_rows)
+        lines += [
+            "",
+            "Recovery after each change point: episodes until the run-averaged fine curve first "
+            "regains the reference stage's final-window mean (target = ref − (1 − fraction)·|ref|), "
+            "searched up to the next change point.",
+            "",
+        ]
+        lines += _table(
+            ["Algorithm", "Change Point", "Reference", "Reference Level"] + [f"Recovery ({f:.0%})" for f in fractions],
+            rec_rows,
+        )
     return lines + [""]
 
 
@@ -680,8 +826,10 @@ def _figure4_section(data: dict[str, Figure4Data], image: str | None) -> list[st
     for sc, d in data.items():
         quoted = paper.FIGURE4_NORMALISED.get(paper.base_scenario(sc), {})
         lines += [f"**{sc}** ({d.preset.upper()})", ""]
-        lines += _table(["|T|", "Final Reward", "Normalised", "Normalised (paper)"],
-                        [[str(s), _f(m), _f(n), _f(quoted.get(s))] for s, m, n in zip(d.sizes, d.means, d.normalised)])
+        lines += _table(
+            ["|T|", "Final Reward", "Normalised", "Normalised (paper)"],
+            [[str(s), _f(m), _f(n), _f(quoted.get(s))] for s, m, n in zip(d.sizes, d.means, d.normalised)],
+        )
         lines.append("")
     if image:
         lines += [f"![Figure 4]({image})", ""]
@@ -692,14 +840,18 @@ def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[st
     lines = ["## Figure 5 — APSN σ_0 × σ_des (final reward)", ""]
     for sc, d in data.items():
         lines += [f"**{sc}** ({d.preset.upper()}), rows σ_0, columns σ_des", ""]
-        lines += _table(["σ_0 \\ σ_des", *[f"{v:g}" for v in d.sigma_des]],
-                        [[f"{a:g}", *[_f(None if np.isnan(v) else float(v)) for v in d.grid[i]]]
-                         for i, a in enumerate(d.sigma0)])
+        lines += _table(
+            ["σ_0 \\ σ_des", *[f"{v:g}" for v in d.sigma_des]],
+            [[f"{a:g}", *[_f(None if np.isnan(v) else float(v)) for v in d.grid[i]]] for i, a in enumerate(d.sigma0)],
+        )
         q = paper.FIGURE5_QUOTES.get(paper.base_scenario(sc))
         if q:
             b, w = q["best"], q["worst"]
-            lines += ["", f"Paper: best {b.value:.2f} at σ_0 {b.sigma0:g} / σ_des {b.sigma_des:g}; "
-                          f"worst {w.value:.2f} at σ_0 {w.sigma0:g} / σ_des {w.sigma_des:g}."]
+            lines += [
+                "",
+                f"Paper: best {b.value:.2f} at σ_0 {b.sigma0:g} / σ_des {b.sigma_des:g}; "
+                f"worst {w.value:.2f} at σ_0 {w.sigma0:g} / σ_des {w.sigma_des:g}.",
+            ]
         lines.append("")
     if image:
         lines += [f"![Figure 5]({image})", ""]
@@ -719,8 +871,12 @@ def render_markdown(
     """The whole report as Markdown. ``images`` maps section keys (``curves:<scenario>``,
     ``zoom:<scenario>``, ``figure4``, ``figure5``) to relative image paths to link."""
     images = images or {}
-    lines = [f"# {title}" if title else "# macph report", "",
-             "Ours beside the paper's numbers (columns marked “paper”); rewards are team episode returns.", ""]
+    lines = [
+        f"# {title}" if title else "# macph report",
+        "",
+        "Ours beside the paper's numbers (columns marked “paper”); rewards are team episode returns.",
+        "",
+    ]
     for sc in _scenarios(groups):
         if any(g.change_points for g in groups if g.scenario == sc and _role(g) == "table"):
             lines += _nonstationary_section(sc, nonstationary_rows(groups, sc, fractions))
@@ -784,12 +940,25 @@ def write_report(
         every, fine = mine[0].eval_every, mine[0].fine_every
         refs = _references(sc, 0)  # the obstacle-free phase (stages 1 and 3 of a non-stationary run)
         ref_lines = {f"{k} (reference)": refs[k]["mean"] for k in ("scripted", "random") if k in refs}
-        p = plots.plot_curves(labelled, out / f"curves_{_slug(sc)}.png", every=every, change_points=cps,
-                              title=f"{sc}: training curves", references=ref_lines)
+        p = plots.plot_curves(
+            labelled,
+            out / f"curves_{_slug(sc)}.png",
+            every=every,
+            change_points=cps,
+            title=f"{sc}: training curves",
+            references=ref_lines,
+        )
         images[f"curves:{sc}"] = p.name
         written.append(p)
-        p = plots.plot_zoom(labelled, out / f"curves_{_slug(sc)}_zoom.png", every=fine, change_points=cps,
-                            episodes=max(g.episodes for g in mine), title=f"{sc}: zoomed view", references=ref_lines)
+        p = plots.plot_zoom(
+            labelled,
+            out / f"curves_{_slug(sc)}_zoom.png",
+            every=fine,
+            change_points=cps,
+            episodes=max(g.episodes for g in mine),
+            title=f"{sc}: zoomed view",
+            references=ref_lines,
+        )
         images[f"zoom:{sc}"] = p.name
         written.append(p)
     f4, f5 = figure4_data(groups), figure5_data(groups)

@@ -31,8 +31,12 @@ from macph.metrics.intervals import Interval, compare, verdict
 
 __all__ = ["Claim", "CLAIMS", "MARKER", "render_reproduction", "write_reproduction"]
 
-_PROTOCOL = {"navigation": ("table2", "Table 2"), "communication": ("table3", "Table 3"),
-             "navigation-ns": ("table4", "Table 4"), "communication-ns": ("table5", "Table 5")}
+_PROTOCOL = {
+    "navigation": ("table2", "Table 2"),
+    "communication": ("table3", "Table 3"),
+    "navigation-ns": ("table4", "Table 4"),
+    "communication-ns": ("table5", "Table 5"),
+}
 
 
 @dataclass(frozen=True)
@@ -51,17 +55,22 @@ class Claim:
 def _standard_claims(scenario: str) -> list[Claim]:
     c = [Claim(f"MACPH above MADDPG ({scenario})", scenario, "macph", "maddpg")]
     c += [Claim(f"{x.upper()} above MADDPG ({scenario})", scenario, x, "maddpg") for x in ("mac", "map", "mah")]
-    c += [Claim(f"Huber the strongest single component: MAH above {x.upper()} ({scenario})", scenario, "mah", x)
-          for x in ("mac", "map")]
-    c += [Claim(f"MACPH above its best ablation, MAH ({scenario})", scenario, "macph", "mah"),
-          Claim(f"MACPH the steadiest: lower σ̄ than MADDPG ({scenario})", scenario, "macph", "maddpg", "std")]
+    c += [
+        Claim(f"Huber the strongest single component: MAH above {x.upper()} ({scenario})", scenario, "mah", x)
+        for x in ("mac", "map")
+    ]
+    c += [
+        Claim(f"MACPH above its best ablation, MAH ({scenario})", scenario, "macph", "mah"),
+        Claim(f"MACPH the steadiest: lower σ̄ than MADDPG ({scenario})", scenario, "macph", "maddpg", "std"),
+    ]
     return c
 
 
 CLAIMS: tuple[Claim, ...] = (
     *_standard_claims("navigation"),
-    Claim("APSN converges in fewer episodes: MAP before MADDPG (navigation)", "navigation", "map", "maddpg",
-          "converged"),
+    Claim(
+        "APSN converges in fewer episodes: MAP before MADDPG (navigation)", "navigation", "map", "maddpg", "converged"
+    ),
     *_standard_claims("communication"),
     Claim("MACPH above MADDPG in every stage (non-stationary navigation)", "navigation-ns", "macph", "maddpg"),
     Claim("MACPH above MATD3 in every stage (non-stationary navigation)", "navigation-ns", "macph", "matd3"),
@@ -93,8 +102,9 @@ def _load(path: Path) -> RunRecord | None:
     return rec if rec.episodes_done >= int(rec.config["episodes"]) else None
 
 
-def _bootstrap_diff(a: np.ndarray, b: np.ndarray, stat: Callable[[np.ndarray], float], reps: int = 2000,
-                    seed: int = 0) -> Interval:
+def _bootstrap_diff(
+    a: np.ndarray, b: np.ndarray, stat: Callable[[np.ndarray], float], reps: int = 2000, seed: int = 0
+) -> Interval:
     """stat(b) − stat(a) over runs' curves ``[runs, points]``, CI from resampling each group's runs."""
     rng = np.random.default_rng(seed)
     point = stat(b) - stat(a)
@@ -115,8 +125,15 @@ def _assess(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, 
         out = []
         for k in sa:
             c = compare(sa[k], sb[k])
-            out.append((k, f"{c.a.value:.2f} {_ci(c.a)}", f"{c.b.value:.2f} {_ci(c.b)}",
-                        f"{c.difference.value:+.2f} {_ci(c.difference)}", c.verdict))
+            out.append(
+                (
+                    k,
+                    f"{c.a.value:.2f} {_ci(c.a)}",
+                    f"{c.b.value:.2f} {_ci(c.b)}",
+                    f"{c.difference.value:+.2f} {_ci(c.difference)}",
+                    c.verdict,
+                )
+            )
         return out
     m = _window(ra)
     ca, cb = eval_points(ra.returns, ra.eval_every), eval_points(rb.returns, rb.eval_every)
@@ -142,8 +159,10 @@ def _fmt_paper(v: float | None, kind: str) -> str:
 
 
 def _claims_table(root: Path) -> list[str]:
-    lines = ["| claim | score | paper A / B | ours A [95% CI] | ours B [95% CI] | A − B (paper's direction) [95% CI] | verdict | command |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| claim | score | paper A / B | ours A [95% CI] | ours B [95% CI] | A − B (paper's direction) [95% CI] | verdict | command |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for claim in CLAIMS:
         da, db = _run_dir(root, claim.scenario, claim.a), _run_dir(root, claim.scenario, claim.b)
         pa, pb = _paper_value(claim.scenario, claim.a, claim.kind), _paper_value(claim.scenario, claim.b, claim.kind)
@@ -152,44 +171,66 @@ def _claims_table(root: Path) -> list[str]:
         if ra is None or rb is None:
             target = _PROTOCOL[claim.scenario][0]
             missing = [j for j, r in ((claim.a, ra), (claim.b, rb)) if r is None]
-            lines.append(f"| {claim.text} | - | {'; '.join(f'{_fmt_paper(x, claim.kind)} / {_fmt_paper(y, claim.kind)}' for x, y in zip(pa, pb))} "
-                         f"| - | - | - | not run yet under the design's readings | "
-                         f"`macph reproduce {target} --only {','.join(missing)} --out {root}` |")
+            lines.append(
+                f"| {claim.text} | - | {'; '.join(f'{_fmt_paper(x, claim.kind)} / {_fmt_paper(y, claim.kind)}' for x, y in zip(pa, pb))} "
+                f"| - | - | - | not run yet under the design's readings | "
+                f"`macph reproduce {target} --only {','.join(missing)} --out {root}` |"
+            )
             continue
         for i, (score, oa, ob, diff, v) in enumerate(_assess(claim, ra, rb)):
             p = f"{_fmt_paper(pa[i], claim.kind)} / {_fmt_paper(pb[i], claim.kind)}" if i < len(pa) else "-"
-            lines.append(f"| {claim.text if i == 0 else ''} | {score} | {p} | {oa} | {ob} | {diff} | {v} | "
-                         f"{cmd if i == 0 else ''} |")
+            lines.append(
+                f"| {claim.text if i == 0 else ''} | {score} | {p} | {oa} | {ob} | {diff} | {v} | "
+                f"{cmd if i == 0 else ''} |"
+            )
     return lines
 
 
 def _readings_table(root: Path, v1_root: Path | None) -> list[str]:
-    lines = ["| scenario | MACPH reading | MACPH [95% CI] | MADDPG [95% CI] | MACPH − MADDPG [95% CI] | Welch p | MACPH above MADDPG | command |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scenario | MACPH reading | MACPH [95% CI] | MADDPG [95% CI] | MACPH − MADDPG [95% CI] | Welch p | MACPH above MADDPG | command |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for scenario in ("navigation", "communication"):
         base = _run_dir(root, scenario, "maddpg")
         rb = _load(base)
         table = _PROTOCOL[scenario][0]
-        configs: list[tuple[str, Path, str]] = [("the design's (recent_weight=joint, apsn.sample=true)",
-                                                 _run_dir(root, scenario, "macph"),
-                                                 f"macph reproduce {table} --only macph --out {root}")]
+        configs: list[tuple[str, Path, str]] = [
+            (
+                "the design's (recent_weight=joint, apsn.sample=true)",
+                _run_dir(root, scenario, "macph"),
+                f"macph reproduce {table} --only macph --out {root}",
+            )
+        ]
         if v1_root is not None:
-            configs.append(("first readings (recent_weight=one, apsn.sample=false)", _run_dir(v1_root, scenario, "macph"),
-                            "(trained before docs/readings.md; kept as a record)"))
+            configs.append(
+                (
+                    "first readings (recent_weight=one, apsn.sample=false)",
+                    _run_dir(v1_root, scenario, "macph"),
+                    "(trained before docs/readings.md; kept as a record)",
+                )
+            )
         for name, over in ALTERNATIVE_READINGS.items():
             label = ", ".join(f"{k.removeprefix('learner.')}={v}" for k, v in over.items())
             job = f"{scenario}-macph-{name}"
-            configs.append((label, root / f"readings-{scenario}" / job,
-                            f"macph reproduce readings-{scenario} --only {job} --out {root}"))
+            configs.append(
+                (
+                    label,
+                    root / f"readings-{scenario}" / job,
+                    f"macph reproduce readings-{scenario} --only {job} --out {root}",
+                )
+            )
         for label, path, make in configs:
             ra = _load(path)
             if ra is None or rb is None:
                 lines.append(f"| {scenario} | {label} | - | - | - | - | not run yet | `{make}` |")
                 continue
             c = compare(record_scores(ra)["final"], record_scores(rb)["final"])
-            lines.append(f"| {scenario} | {label} | {c.a.value:.2f} {_ci(c.a)} | {c.b.value:.2f} {_ci(c.b)} | "
-                         f"{c.difference.value:+.2f} {_ci(c.difference)} | {c.p_value:.3g} | {c.verdict} | "
-                         f"`macph compare {path} {base}` |")
+            lines.append(
+                f"| {scenario} | {label} | {c.a.value:.2f} {_ci(c.a)} | {c.b.value:.2f} {_ci(c.b)} | "
+                f"{c.difference.value:+.2f} {_ci(c.difference)} | {c.p_value:.3g} | {c.verdict} | "
+                f"`macph compare {path} {base}` |"
+            )
     return lines
 
 

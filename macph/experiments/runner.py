@@ -7,13 +7,12 @@ process pool (``jobs > 1``); on a cluster the same job function is dispatched as
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 from macph.experiments.protocols import PROTOCOLS, Job, Protocol, get_protocol
-
 
 GREEDY_EVAL_EPISODES = 10
 """Noise-free evaluation episodes per evaluation point in every protocol job (logged beside the
@@ -44,8 +43,14 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
         raise ValueError(f"--runs must be > 0, got {runs}")
     episodes = max(2, round(job.episodes * scale))
     eval_every = max(1, round(protocol.eval_every * scale))
-    over = {"runs": runs, "episodes": episodes, "eval_every": eval_every, "seed": seed,
-            "greedy_eval_episodes": GREEDY_EVAL_EPISODES, **job.overrides}
+    over = {
+        "runs": runs,
+        "episodes": episodes,
+        "eval_every": eval_every,
+        "seed": seed,
+        "greedy_eval_episodes": GREEDY_EVAL_EPISODES,
+        **job.overrides,
+    }
     over["checkpoint_every"] = max(eval_every, min(1000, episodes // 10 or 1))
     if job.change_points:
         cps = []
@@ -108,8 +113,14 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     if status == "partial":
         st, _ = run_training(resume=run_dir, progress=spec.progress)
     else:
-        st, _ = run_training(spec.preset, spec.scenario, overrides=spec.overrides, out=run_dir,
-                             overwrite=(run_dir / "config.yaml").exists(), progress=spec.progress)
+        st, _ = run_training(
+            spec.preset,
+            spec.scenario,
+            overrides=spec.overrides,
+            out=run_dir,
+            overwrite=(run_dir / "config.yaml").exists(),
+            progress=spec.progress,
+        )
     if st == "done":
         from macph.experiments.plots import draw_run_curve
 
@@ -161,11 +172,14 @@ def reproduce(
         raise ValueError(f"--jobs must be > 0, got {jobs}")
     wanted = set(only or ())
     if wanted:
-        known = {j.preset for n in names for j in PROTOCOLS[n].jobs} | {j.name for n in names for j in PROTOCOLS[n].jobs}
+        known = {j.preset for n in names for j in PROTOCOLS[n].jobs} | {
+            j.name for n in names for j in PROTOCOLS[n].jobs
+        }
         unknown = sorted(wanted - known)
         if unknown:
-            raise ValueError(f"--only {', '.join(unknown)}: not a preset or job of {target}; "
-                             f"choose from {', '.join(sorted(known))}")
+            raise ValueError(
+                f"--only {', '.join(unknown)}: not a preset or job of {target}; choose from {', '.join(sorted(known))}"
+            )
     files: list[Path] = []
     for name in names:
         protocol = PROTOCOLS[name]
@@ -180,12 +194,24 @@ def reproduce(
         every = job_specs(protocol, Path(out), scale, runs, False)
         done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
         status = dict(results)
-        record = {"name": name, "title": protocol.title, "window": protocol.window, "scale": scale, "runs": runs,
-                  "jobs": [{"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))}
-                           for s in every]}
+        record = {
+            "name": name,
+            "title": protocol.title,
+            "window": protocol.window,
+            "scale": scale,
+            "runs": runs,
+            "jobs": [
+                {"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))} for s in every
+            ],
+        }
         atomic_write_bytes(proto_dir / "protocol.json", json.dumps(record, indent=2).encode())
-        files += write_report([Path(s.run_dir) for s in every if s.run_dir in done], proto_dir / "report",
-                              window=protocol.window, title=protocol.title, target=name)
+        files += write_report(
+            [Path(s.run_dir) for s in every if s.run_dir in done],
+            proto_dir / "report",
+            window=protocol.window,
+            title=protocol.title,
+            target=name,
+        )
     return files
 
 

@@ -153,7 +153,11 @@ class LearnerConfig:
             _fail(c, "precision", self.precision, "'fp32' or 'bf16'")
         if not isinstance(self.share_params, bool):
             _fail(c, "share_params", self.share_params, "a bool")
-        if not (isinstance(self.update_threads, int) and not isinstance(self.update_threads, bool) and self.update_threads >= 0):
+        if not (
+            isinstance(self.update_threads, int)
+            and not isinstance(self.update_threads, bool)
+            and self.update_threads >= 0
+        ):
             _fail(c, "update_threads", self.update_threads, "an int >= 0")
         if not (isinstance(self.batch_size, int) and self.batch_size > 0):
             _fail(c, "batch_size", self.batch_size, "a positive int")
@@ -181,7 +185,7 @@ class LearnerConfig:
             _fail(c, "huber_delta", self.huber_delta, "> 0")
         kind = getattr(self.replay, "kind", None)
         if kind == "composite":
-            recent = getattr(self.replay, "recent")
+            recent = self.replay.recent
             if not recent < self.batch_size:
                 raise ValueError(
                     f"LearnerConfig.replay.recent must be < batch_size ({self.batch_size}) for composite "

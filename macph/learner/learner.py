@@ -339,11 +339,17 @@ class Learner:
         # need no autograd context, and one world per run needs no transposes. Actor groups are
         # (r, agent group); a shared actor's rows are its run's (agent, world) pairs.
         L = self.L
-        x = o.reshape(R * L, N // L, od) if E == 1 else o.reshape(R, E, N, od).transpose(1, 2).reshape(R * L, N // L * E, od)
+        x = (
+            o.reshape(R * L, N // L, od)
+            if E == 1
+            else o.reshape(R, E, N, od).transpose(1, 2).reshape(R * L, N // L * E, od)
+        )
         if explore:
             a = self.exploration.act(self._actor_view, x)
         else:
-            a = head_softmax(mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads)
+            a = head_softmax(
+                mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads
+            )
         if E == 1:
             return a.reshape(R, *lead, N, self.ad).numpy()
         return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().numpy()
@@ -359,7 +365,9 @@ class Learner:
         C = len(params[0]) // (self.R * self.L)
         if C > 1:  # twin critics read the same input: repeat it along the group axis
             x = [p.unsqueeze(0).expand(C, *p.shape).reshape(C * p.shape[0], *p.shape[1:]) for p in x]
-        return self.ci.q_layout(mlp_forward(params, x, self.cfg.activation, matmul_dtype=self._mm), C, self.R, self.N, B)
+        return self.ci.q_layout(
+            mlp_forward(params, x, self.cfg.activation, matmul_dtype=self._mm), C, self.R, self.N, B
+        )
 
     def _group_sum(self, loss: Tensor) -> Tensor:
         """The scalar to differentiate from per-agent losses ``[..., R, N]``: each network's own loss
@@ -368,7 +376,9 @@ class Learner:
 
     def critic_values(self, obs: Tensor, act: Tensor, target: bool = False) -> Tensor:
         """``Q_c(o, a) [C, R, N, B]`` for batch-layout ``obs [R, N, B, N, od]``, ``act [R, N, B, N, ad]``."""
-        return self._critic_forward(self.critic_target if target else self.critic, self.ci.critic_input(obs, act), obs.shape[2])
+        return self._critic_forward(
+            self.critic_target if target else self.critic, self.ci.critic_input(obs, act), obs.shape[2]
+        )
 
     @torch.no_grad()
     def td_target(self, batch: Batch) -> tuple[Tensor, Tensor]:
@@ -385,7 +395,9 @@ class Learner:
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
 
-        q_next = self._critic_forward(self.critic_target, self.ci.target_input(batch.next_obs, target_policy), batch.rew.shape[-1])
+        q_next = self._critic_forward(
+            self.critic_target, self.ci.target_input(batch.next_obs, target_policy), batch.rew.shape[-1]
+        )
         y = batch.rew + cfg.gamma * (1.0 - batch.done.to(batch.rew.dtype)) * q_next.amin(dim=0)
         return y, q_next
 
@@ -405,7 +417,9 @@ class Learner:
         does it confirm with the elementwise test.
         """
         sums = [x.reshape(-1, self.R, self.N).sum(dim=(0, 2)) for x in losses]  # each [..., R, N]
-        sums += [p.detach().reshape(-1, self.R, p[0].numel() * self.L).sum(dim=(0, 2)) for p in self.critic + self.actor]
+        sums += [
+            p.detach().reshape(-1, self.R, p[0].numel() * self.L).sum(dim=(0, 2)) for p in self.critic + self.actor
+        ]
         ok = torch.isfinite(torch.stack(sums)).all(dim=0)
         if ok.all():
             return ok
@@ -505,8 +519,14 @@ class Learner:
     # ------------------------------------------------------------------ checkpoints
 
     def _meta(self) -> dict[str, Any]:
-        return {"num_runs": self.R, "n_agents": self.N, "obs_dim": self.od, "act_heads": self.heads,
-                "n_critics": self.C, "agent_groups": self.L}
+        return {
+            "num_runs": self.R,
+            "n_agents": self.N,
+            "obs_dim": self.od,
+            "act_heads": self.heads,
+            "n_critics": self.C,
+            "agent_groups": self.L,
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG."""

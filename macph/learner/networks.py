@@ -131,9 +131,7 @@ def mlp_forward(
     if matmul_dtype is not None and parts[0].shape[1] > 64:
         return _mlp_forward_mixed(parts, params, activation, matmul_dtype)
     rows = parts[0].shape[1]
-    if rows >= 2 * _CHUNK_ROWS and not (
-        torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))
-    ):
+    if rows >= 2 * _CHUNK_ROWS and not (torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))):
         # No autograd (targets, APSN's distance): run the layers chunk by chunk of rows, so each
         # chunk's hidden activations stay in the core's cache between layers instead of making
         # full passes over [G, rows, hidden] tensors in memory. Rows are independent in every
@@ -183,7 +181,9 @@ def _mlp_forward(parts: Sequence[Tensor], params: Sequence[Tensor], activation: 
     return h
 
 
-def _mlp_forward_mixed(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype) -> Tensor:
+def _mlp_forward_mixed(
+    parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype
+) -> Tensor:
     """Mixed precision (``LearnerConfig.precision="bf16"``): the input and hidden layers' matmuls take
     ``dtype`` (bfloat16) inputs, which the CPU's matrix units multiply with float32 accumulation; their
     products are rounded to ``dtype`` and widened back to float32, where the bias, the activation and

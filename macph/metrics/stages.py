@@ -15,8 +15,8 @@ but publishes no number for it).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -62,9 +62,7 @@ def stage_bounds(change_points: Sequence[int], episodes: int) -> list[tuple[int,
     cps = [int(c) for c in change_points]
     edges = [0, *cps, int(episodes)]
     if any(b <= a for a, b in zip(edges, edges[1:])):
-        raise ValueError(
-            f"change points {cps} must be strictly increasing and inside (0, {episodes})"
-        )
+        raise ValueError(f"change points {cps} must be strictly increasing and inside (0, {episodes})")
     return list(zip(edges[:-1], edges[1:]))
 
 
@@ -116,9 +114,7 @@ def stage_metrics(
     out: list[StageMetrics] = []
     for i, (start, stop) in enumerate(stage_bounds(change_points, arr.shape[1])):
         if window_episodes > stop - start:
-            raise ValueError(
-                f"stage {i} [{start}, {stop}) is shorter than the window of {window_episodes} episodes"
-            )
+            raise ValueError(f"stage {i} [{start}, {stop}) is shorter than the window of {window_episodes} episodes")
         w0 = stop - window_episodes
         win = eval_points(arr[:, w0:stop], every).mean(axis=0)
         fine_win = eval_points(arr[:, w0:stop], fine_every).mean(axis=0)
@@ -197,8 +193,7 @@ def recovery_time(
     stop = avg.shape[0] if stop_index is None else int(stop_index)
     if not 0 <= change_point_index <= stop <= avg.shape[0]:
         raise ValueError(
-            f"need 0 <= change_point_index ({change_point_index}) <= stop_index ({stop}) "
-            f"<= points ({avg.shape[0]})"
+            f"need 0 <= change_point_index ({change_point_index}) <= stop_index ({stop}) <= points ({avg.shape[0]})"
         )
     target = recovery_target(reference_level, fraction)
     seg = avg[change_point_index:stop]

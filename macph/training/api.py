@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +10,7 @@ import numpy as np
 
 from macph.configs import ConfigError
 from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
-from macph.training.loop import CHECKPOINT, RunDirError, Trainer, make_env
+from macph.training.loop import RunDirError, Trainer, make_env
 
 
 def resolve_train_config(

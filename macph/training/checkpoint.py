@@ -121,9 +121,7 @@ def _read(path: Path) -> dict[str, Any]:
             raise CheckpointError(f"checkpoint {path} is not a macph checkpoint (or is truncated)")
         (version,) = struct.unpack("<I", head[len(MAGIC) : len(MAGIC) + 4])
         if version != FORMAT_VERSION:
-            raise CheckpointError(
-                f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION}"
-            )
+            raise CheckpointError(f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION}")
         sha = hashlib.sha256()
         for chunk in iter(lambda: fh.read(1 << 22), b""):
             sha.update(chunk)

@@ -15,10 +15,8 @@ import yaml
 
 from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
 from macph.envs.schedule import PAPER_CHANGE_POINTS  # the one definition, in the lowest layer that needs it
-from macph.learner import LearnerConfig, PRESETS, make_preset
-
 from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
-
+from macph.learner import PRESETS, LearnerConfig, make_preset
 
 
 @dataclass(frozen=True)
@@ -73,7 +71,17 @@ class TrainConfig:
             raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
         if self.preset not in PRESETS:
             raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        for name in ("runs", "episodes", "episode_length", "update_every", "eval_every", "checkpoint_every", "threads", "envs_per_run", "updates_per_round"):
+        for name in (
+            "runs",
+            "episodes",
+            "episode_length",
+            "update_every",
+            "eval_every",
+            "checkpoint_every",
+            "threads",
+            "envs_per_run",
+            "updates_per_round",
+        ):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.n_agents < 1:
@@ -94,9 +102,7 @@ class TrainConfig:
         if any(c <= 0 for c in cps) or any(b <= a for a, b in zip(cps, cps[1:])):
             raise ConfigError(f"change_points must be positive and strictly increasing, got {list(cps)}")
         if cps and cps[-1] >= self.episodes:
-            raise ConfigError(
-                f"change_points must lie inside training (< episodes = {self.episodes}), got {list(cps)}"
-            )
+            raise ConfigError(f"change_points must lie inside training (< episodes = {self.episodes}), got {list(cps)}")
         if self.learner.replay.capacity < self.learner.batch_size:
             raise ConfigError(
                 f"learner.batch_size ({self.learner.batch_size}) must not exceed the replay capacity "

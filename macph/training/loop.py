@@ -25,23 +25,22 @@ import platform
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 import macph
 from macph.buffers import make_buffer
-from macph.configs import ConfigError, to_dict
+from macph.configs import ConfigError, from_dict, to_dict
 from macph.envs import make_vec_env
 from macph.envs.schedule import Schedule, paper_schedule
-from macph.learner import Learner
+from macph.learner import Learner, LearnerConfig
 from macph.provenance import environment
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
-from macph.configs import from_dict
-from macph.learner import LearnerConfig
 from macph.training.config import (
     TrainConfig,
     config_digest,
@@ -160,7 +159,12 @@ class Trainer:
         self.spec = self.env.spec
         self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
         self.buffer = make_buffer(
-            cfg.learner.replay, cfg.runs, self.spec.n_agents, self.spec.obs_dim, self.spec.act_dim, seed=cfg.seed,
+            cfg.learner.replay,
+            cfg.runs,
+            self.spec.n_agents,
+            self.spec.obs_dim,
+            self.spec.act_dim,
+            seed=cfg.seed,
             groups=cfg.learner.agent_groups(self.spec.n_agents),
         )
         self.state = LoopState()
@@ -394,8 +398,9 @@ class Trainer:
                 # every run diverged: a failure, not an interruption; the last checkpoint (if any) is kept
                 self._write_returns()
                 self._write_meta("failed")
-                self.log(f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); "
-                         f"nothing to continue")
+                self.log(
+                    f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); nothing to continue"
+                )
                 return "failed"
             if self._stop:
                 self.checkpoint()
@@ -631,8 +636,11 @@ class Trainer:
         if P:
             pts = curve[:, : P * every].reshape(cfg.runs, P, every).mean(axis=2)
             lines.append(f"- first evaluation point (episodes 1-{every}): {np.nanmean(pts[:, 0]):.2f}")
-            lines.append(f"- last evaluation point: {np.nanmean(pts[:, -1]):.2f} (per run: "
-                         + ", ".join(f"{v:.2f}" for v in pts[:, -1]) + ")")
+            lines.append(
+                f"- last evaluation point: {np.nanmean(pts[:, -1]):.2f} (per run: "
+                + ", ".join(f"{v:.2f}" for v in pts[:, -1])
+                + ")"
+            )
         cps = cfg.resolved_change_points
         if cps:
             edges = [0, *cps, self.state.episode]
@@ -640,14 +648,21 @@ class Trainer:
                 w = min(b - a, max(every, (b - a) // 4))
                 seg = curve[:, max(a, b - w) : b]
                 if seg.size:
-                    lines.append(f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: {np.nanmean(seg):.2f}")
+                    lines.append(
+                        f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: {np.nanmean(seg):.2f}"
+                    )
         spent = sum(self.timer.values())
         if spent > 0:
-            lines.append("- wall clock of this session's loop: " + ", ".join(
-                f"{k} {v:.1f} s ({100 * v / spent:.0f}%)" for k, v in self.timer.items()))
+            lines.append(
+                "- wall clock of this session's loop: "
+                + ", ".join(f"{k} {v:.1f} s ({100 * v / spent:.0f}%)" for k, v in self.timer.items())
+            )
         if self.failed:
             lines += ["", "Stopped runs:"] + [f"- run {r}: {m}" for r, m in sorted(self.failed.items())]
-        lines += ["", "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt"]
+        lines += [
+            "",
+            "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt",
+        ]
         path = self.out / "summary.md"
         atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
         return path

@@ -24,7 +24,7 @@ def _filled(n: int, **cfg):  # noqa: ANN003, ANN202
 
 
 def _raw(slot: np.ndarray) -> np.ndarray:
-    return 15.0 / (4.0 * 2.0 ** slot)
+    return 15.0 / (4.0 * 2.0**slot)
 
 
 def _weights(recent_weight: str):  # noqa: ANN202

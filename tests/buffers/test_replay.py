@@ -15,7 +15,6 @@ from macph.buffers import (
     PrioritisedReplay,
     ReplayBuffer,
     ReplayConfig,
-    UniformReplay,
     make_buffer,
 )
 
@@ -66,7 +65,13 @@ def test_batch_shapes_dtypes_and_gather(kind: str) -> None:
 def test_add_accepts_torch_and_checks_shapes() -> None:
     buf = make("uniform")
     obs, act, rew, nxt, done = transition(0, 2, 3)
-    buf.add(torch.from_numpy(obs), torch.from_numpy(act), torch.from_numpy(rew), torch.from_numpy(nxt), torch.from_numpy(done))
+    buf.add(
+        torch.from_numpy(obs),
+        torch.from_numpy(act),
+        torch.from_numpy(rew),
+        torch.from_numpy(nxt),
+        torch.from_numpy(done),
+    )
     assert len(buf) == 1
     with pytest.raises(ValueError, match=r"obs must have shape \[2, 3, 4\], got \[3, 4\]"):
         buf.add(obs[0], act, rew, nxt, done)
@@ -131,7 +136,9 @@ def test_priorities_is_weights_hand_computed() -> None:
         np.testing.assert_allclose(b.weights.numpy()[0, 0], w_all[idx] / w_all[idx].max(), rtol=1e-6)
     b = buf.sample(4, beta=1.0)
     idx = b.indices.numpy()[0, 0]
-    np.testing.assert_allclose(b.weights.numpy()[0, 0], (0.1 * (idx + 1)) ** -1 / (0.1 * (idx.min() + 1)) ** -1, rtol=1e-6)
+    np.testing.assert_allclose(
+        b.weights.numpy()[0, 0], (0.1 * (idx + 1)) ** -1 / (0.1 * (idx.min() + 1)) ** -1, rtol=1e-6
+    )
     assert b.weights.numpy()[0, 0].max() == 1.0
     assert buf.sample(4, beta=0.0).weights.eq(1).all()
     # a new transition overwrites slot 0 and enters with the running max: 16^0.5 = 4
@@ -194,8 +201,9 @@ def test_composite_batch_is_recent_plus_prioritised() -> None:
     idx = np.broadcast_to(np.arange(cap), (R, N, cap))
     td = np.where((idx == 40) | (idx == 41), 1.0, 0.0)
     # update_priorities skips the first k entries of a row: give it a batch-shaped row
-    buf.update_priorities(np.concatenate([np.zeros((R, N, k), np.int64), idx], -1),
-                          np.concatenate([np.full((R, N, k), 1e6), td], -1))
+    buf.update_priorities(
+        np.concatenate([np.zeros((R, N, k), np.int64), idx], -1), np.concatenate([np.full((R, N, k), 1e6), td], -1)
+    )
     assert buf.max_priority.max() < 2.0  # the 1e6 in the recent part was ignored
     b = buf.sample(B, beta=0.6)
     check_gathered(b, 70, cap)

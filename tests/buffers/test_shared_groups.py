@@ -26,7 +26,9 @@ def test_every_agent_gets_the_runs_one_draw(kind):
     b = buf.sample(8, 0.4)
     assert b.obs.shape == (R, N, 8, N, OD) and b.indices.shape == (R, N, 8)
     assert torch.equal(b.indices, b.indices[:, :1].expand_as(b.indices))
-    assert torch.equal(b.obs, b.obs[:, :1].expand_as(b.obs)) and torch.equal(b.weights, b.weights[:, :1].expand_as(b.weights))
+    assert torch.equal(b.obs, b.obs[:, :1].expand_as(b.obs)) and torch.equal(
+        b.weights, b.weights[:, :1].expand_as(b.weights)
+    )
     # slot s of run r holds obs = s + 1000 r and agent j's reward s + 0.25 j + 1000 r
     s = b.indices.double()
     torch.testing.assert_close(b.obs[..., 0, 0].double(), s + 1000 * torch.arange(R).reshape(R, 1, 1).double())
@@ -72,7 +74,7 @@ def test_buffer_weight_norm_divides_by_the_largest_possible_weight(kind):
     kw = {"recent": 1, "recent_weight": "one"} if kind == "composite" else {}
     cfg = ReplayConfig(kind=kind, capacity=4, alpha=1.0, eps=1e-12, weight_norm="buffer", **kw)
     buf = make_buffer(cfg, 1, 1, OD, AD, seed=0)
-    for t in range(4):
+    for _ in range(4):
         buf.add(np.zeros((1, 1, OD)), np.zeros((1, 1, AD)), np.zeros((1, 1)), np.zeros((1, 1, OD)), np.zeros((1, 1)))
     buf.update_priorities(torch.arange(4).reshape(1, 1, 4), torch.tensor([[[1.0, 2.0, 4.0, 8.0]]]))
     b = buf.sample(3, 1.0)

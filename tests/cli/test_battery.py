@@ -178,8 +178,9 @@ def test_battery_size() -> None:
 )
 def test_usage_errors_are_one_line_through_the_real_entry_point(tmp_path: Path, argv: list[str], needle: str) -> None:
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
-    res = subprocess.run([sys.executable, "-m", "macph.cli", *argv], capture_output=True, text=True, cwd=tmp_path,
-                         env=env, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "macph.cli", *argv], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+    )
     assert res.returncode == 2, res.stderr
     lines = [line for line in res.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0], res.stderr

@@ -7,16 +7,41 @@ from macph.cli import app
 
 runner = CliRunner()
 
-TINY = ["--set=learner.batch_size=32", "--set=learner.replay.capacity=2000", "--set=learner.replay.recent=8",
-        "--set=learner.hidden=16", "--set=learning_starts=64", "--set=update_every=10", "--set=eval_every=5",
-        "--set=checkpoint_every=10", "--set=tensorboard=false", "--no-progress"]
+TINY = [
+    "--set=learner.batch_size=32",
+    "--set=learner.replay.capacity=2000",
+    "--set=learner.replay.recent=8",
+    "--set=learner.hidden=16",
+    "--set=learning_starts=64",
+    "--set=update_every=10",
+    "--set=eval_every=5",
+    "--set=checkpoint_every=10",
+    "--set=tensorboard=false",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "run"
-    res = runner.invoke(app, ["train", "--preset", "macph", "--scenario", "communication-ns", "--runs", "2",
-                              "--episodes", "30", "--set=change_points=[10,20]", "--out", str(out), *TINY])
+    res = runner.invoke(
+        app,
+        [
+            "train",
+            "--preset",
+            "macph",
+            "--scenario",
+            "communication-ns",
+            "--runs",
+            "2",
+            "--episodes",
+            "30",
+            "--set=change_points=[10,20]",
+            "--out",
+            str(out),
+            *TINY,
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "communication-ns" in res.output and "stage 3" in res.output  # the summary is printed
     assert (out / "curve.png").exists()

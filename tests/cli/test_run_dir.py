@@ -12,14 +12,39 @@ from typer.testing import CliRunner
 from macph.cli import app
 
 runner = CliRunner()
-TINY = ["--set=learner.batch_size=32", "--set=learner.replay.capacity=2000", "--set=learner.replay.recent=8",
-        "--set=learner.hidden=16", "--set=learning_starts=64", "--set=update_every=10", "--set=eval_every=5",
-        "--set=checkpoint_every=10", "--set=tensorboard=false", "--no-progress"]
+TINY = [
+    "--set=learner.batch_size=32",
+    "--set=learner.replay.capacity=2000",
+    "--set=learner.replay.recent=8",
+    "--set=learner.hidden=16",
+    "--set=learning_starts=64",
+    "--set=update_every=10",
+    "--set=eval_every=5",
+    "--set=checkpoint_every=10",
+    "--set=tensorboard=false",
+    "--no-progress",
+]
 
 
 def _train(out: Path, *extra: str, episodes: int = 20):  # noqa: ANN202
-    return runner.invoke(app, ["train", "--preset", "macph", "--scenario", "navigation", "--runs", "2",
-                               "--episodes", str(episodes), "--out", str(out), *TINY, *extra])
+    return runner.invoke(
+        app,
+        [
+            "train",
+            "--preset",
+            "macph",
+            "--scenario",
+            "navigation",
+            "--runs",
+            "2",
+            "--episodes",
+            str(episodes),
+            "--out",
+            str(out),
+            *TINY,
+            *extra,
+        ],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +60,17 @@ def _copy(src: Path, dst: Path) -> Path:
     return dst
 
 
-@pytest.mark.parametrize("flags", [["--preset", "maddpg"], ["--runs", "7"], ["--set", "learner.lr=0.5"],
-                                   ["--overwrite"], ["--out", "elsewhere"], ["--seed", "3"]])
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--preset", "maddpg"],
+        ["--runs", "7"],
+        ["--set", "learner.lr=0.5"],
+        ["--overwrite"],
+        ["--out", "elsewhere"],
+        ["--seed", "3"],
+    ],
+)
 def test_resume_refuses_flags_that_would_change_the_run(done_run: Path, flags: list[str]) -> None:
     res = runner.invoke(app, ["train", "--resume", str(done_run), *flags, "--no-progress"])
     assert res.exit_code == 2 and res.output.startswith("error:") and flags[0] in res.output

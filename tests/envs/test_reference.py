@@ -205,7 +205,11 @@ def test_pd_actions_stay_in_the_action_set():
 @pytest.mark.skipif(not RESULTS.exists(), reason="results/references/references.json not written yet")
 def test_measured_table_has_every_reference():
     doc = json.loads(RESULTS.read_text())
-    keys = {(r["scenario"], r["phase"], r["policy"]) for r in doc["rows"] if r["variant"] == "default" and r["convention"] == "mpe"}
+    keys = {
+        (r["scenario"], r["phase"], r["policy"])
+        for r in doc["rows"]
+        if r["variant"] == "default" and r["convention"] == "mpe"
+    }
     for sc, ph in [("navigation", 0), ("navigation-ns", 1), ("communication", 0), ("communication-ns", 1)]:
         pols = ["scripted", "random", "noop"] + (["oracle"] if sc.startswith("comm") else [])
         for p in pols:

@@ -39,15 +39,26 @@ def test_plot_curves_and_zoom(tmp_path: Path) -> None:
 
 def test_plot_training_curve_from_directory(tmp_path: Path) -> None:
     ret = np.random.default_rng(1).normal(-30, 1, size=(2, 40))
-    d = write_record(tmp_path / "run", {"preset": "macph", "scenario": "navigation-ns", "runs": 2,
-                                        "episodes": 80, "change_points": [20, 60], "eval_every": 5}, ret)
+    d = write_record(
+        tmp_path / "run",
+        {
+            "preset": "macph",
+            "scenario": "navigation-ns",
+            "runs": 2,
+            "episodes": 80,
+            "change_points": [20, 60],
+            "eval_every": 5,
+        },
+        ret,
+    )
     assert _is_png(plot_training_curve(d, tmp_path / "a.png"))
     assert _is_png(plot_training_curve(load_record(d), tmp_path / "sub" / "b.png"))
 
 
 def test_plot_training_curve_shorter_than_one_point(tmp_path: Path) -> None:
-    d = write_record(tmp_path / "run", {"preset": "mac", "scenario": "navigation", "runs": 1, "episodes": 1000},
-                     np.zeros((1, 3)))
+    d = write_record(
+        tmp_path / "run", {"preset": "mac", "scenario": "navigation", "runs": 1, "episodes": 1000}, np.zeros((1, 3))
+    )
     assert _is_png(plot_training_curve(d, tmp_path / "c.png"))
 
 
@@ -55,8 +66,7 @@ def test_plot_bars_and_heatmaps(tmp_path: Path) -> None:
     bars = {"navigation": ((32, 128, 256), (0.0, 1.0, 0.65)), "communication": ((32, 64), (0.0, 1.0))}
     assert _is_png(plot_normalised_bars(bars, tmp_path / "f4.png"))
     grid = np.array([[-60.0, np.nan, -70.0], [-56.4, -58.0, -82.88]])
-    heat = {"navigation": ((0.2, 0.3), (0.05, 0.1, 0.2), grid),
-            "communication": ((0.2,), (0.1,), np.array([[np.nan]]))}
+    heat = {"navigation": ((0.2, 0.3), (0.05, 0.1, 0.2), grid), "communication": ((0.2,), (0.1,), np.array([[np.nan]]))}
     assert _is_png(plot_heatmaps(heat, tmp_path / "f5.png"))
 
 

@@ -5,8 +5,8 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from macph.experiments.protocols import PROTOCOLS  # noqa: E402
-from macph.experiments.runner import job_specs, run_jobs  # noqa: E402
 from macph.experiments.records import load_record  # noqa: E402
+from macph.experiments.runner import job_specs, run_jobs  # noqa: E402
 
 
 def test_jobs_run_as_ray_tasks(tmp_path):

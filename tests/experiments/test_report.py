@@ -24,15 +24,25 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _learner(recent: int = 128, sigma0: float = 0.2, sigma_des: float = 0.1) -> dict[str, Any]:
-    return {"replay": {"kind": "composite", "recent": recent, "recent_weight": "joint"},
-            "exploration": "param_noise", "apsn": {"sigma0": sigma0, "sigma_des": sigma_des, "sample": True}}
+    return {
+        "replay": {"kind": "composite", "recent": recent, "recent_weight": "joint"},
+        "exploration": "param_noise",
+        "apsn": {"sigma0": sigma0, "sigma_des": sigma_des, "sample": True},
+    }
 
 
 def _config(preset: str, scenario: str, runs: int, episodes: int, **extra: Any) -> dict[str, Any]:
     cfg: dict[str, Any] = {
-        "preset": preset, "scenario": scenario, "runs": runs, "episodes": episodes,
-        "change_points": [], "eval_every": 10, "fine_every": 2, "window": 5,
-        "seeds": list(range(runs)), "learner": _learner(),
+        "preset": preset,
+        "scenario": scenario,
+        "runs": runs,
+        "episodes": episodes,
+        "change_points": [],
+        "eval_every": 10,
+        "fine_every": 2,
+        "window": 5,
+        "seeds": list(range(runs)),
+        "learner": _learner(),
     }
     cfg.update(extra)
     return cfg
@@ -93,8 +103,15 @@ def test_default_fine_every(every: int, fine: int) -> None:
 
 def test_training_loop_layout(tmp_path: Path) -> None:
     # What macph.training writes: change_points null for standard scenarios, seeds only in meta.json.
-    cfg = {"preset": "maddpg", "scenario": "navigation", "runs": 2, "episodes": 10, "seed": 0,
-           "change_points": None, "eval_every": 5}
+    cfg = {
+        "preset": "maddpg",
+        "scenario": "navigation",
+        "runs": 2,
+        "episodes": 10,
+        "seed": 0,
+        "change_points": None,
+        "eval_every": 5,
+    }
     write_record(tmp_path, cfg, np.zeros((2, 10)), meta={"status": "done", "seeds": [11, 12]})
     rec = load_record(tmp_path)
     assert rec.change_points == () and rec.seeds == (11, 12) and rec.fine_every == 1
@@ -174,9 +191,13 @@ def _write_fixture(root: Path) -> list[Path]:
     # MADDPG in two records of 2 runs each (stacked to 4 runs): flat -65 -> mean -65.00, std 0.00,
     # converged at the first window point, index 15 -> episode 160.
     for part in ("a", "b"):
-        dirs.append(write_record(root / f"nav_maddpg_{part}",
-                                 _config("maddpg", "navigation", 2, 200, learner={"replay": {"recent": 0}}),
-                                 _two_runs(np.full(200, -65.0))))
+        dirs.append(
+            write_record(
+                root / f"nav_maddpg_{part}",
+                _config("maddpg", "navigation", 2, 200, learner={"replay": {"recent": 0}}),
+                _two_runs(np.full(200, -65.0)),
+            )
+        )
     # MACPH, non-stationary navigation: change points 40, 80; M=2 -> stage windows of 20 episodes.
     #   stage 1: 0-19 -80, 20-29 -52, 30-39 -48 -> window coarse [-52, -48]: mean -50, std sqrt(8) = 2.83;
     #            fine (every 2): 5 x -52 then 5 x -48 -> first >= -50 is fine point 15 -> episode 32.
@@ -186,21 +207,31 @@ def _write_fixture(root: Path) -> list[Path]:
     #            converged at fine point 55 -> 112. Perf change rate (-45 - -50)/50*100 = +10.00 %.
     #   recovery after 80: vs stage 2 (-60) at once, 2 episodes; vs stage 1 (-50) at episode 90 -> 12.
     ns = _blocks([-80, -80, -52, -48, -90, -70, -62, -58, -56, -50, -46, -44], 10)
-    dirs.append(write_record(root / "nsnav_macph",
-                             _config("macph", "navigation-ns", 2, 120, change_points=[40, 80], window=2),
-                             _two_runs(ns)))
+    dirs.append(
+        write_record(
+            root / "nsnav_macph",
+            _config("macph", "navigation-ns", 2, 120, change_points=[40, 80], window=2),
+            _two_runs(ns),
+        )
+    )
     # Figure 4 sweep: |T| 32 / 128 / 256 with flat -60 / -45 / -50 -> normalised 0, 1, (10/15) = 0.67.
     for size, val in ((32, -60.0), (128, -45.0), (256, -50.0)):
-        dirs.append(write_record(root / f"f4_{size}",
-                                 _config("macph", "navigation", 2, 100, experiment="figure4",
-                                         learner=_learner(recent=size)),
-                                 _two_runs(np.full(100, val))))
+        dirs.append(
+            write_record(
+                root / f"f4_{size}",
+                _config("macph", "navigation", 2, 100, experiment="figure4", learner=_learner(recent=size)),
+                _two_runs(np.full(100, val)),
+            )
+        )
     # Figure 5 sweep: two cells only; the others are n/a.
     for s0, sd, val in ((0.2, 0.1, -56.0), (0.3, 0.05, -80.0)):
-        dirs.append(write_record(root / f"f5_{s0}_{sd}",
-                                 _config("macph", "navigation", 2, 100, experiment="figure5",
-                                         learner=_learner(sigma0=s0, sigma_des=sd)),
-                                 _two_runs(np.full(100, val))))
+        dirs.append(
+            write_record(
+                root / f"f5_{s0}_{sd}",
+                _config("macph", "navigation", 2, 100, experiment="figure5", learner=_learner(sigma0=s0, sigma_des=sd)),
+                _two_runs(np.full(100, val)),
+            )
+        )
     return dirs
 
 
@@ -220,8 +251,14 @@ def test_rows_hand_computed(tmp_path: Path) -> None:
     assert [s.converged_episode for s in ns.stages] == [32, 72, 112]
     assert ns.perf_change_rate == pytest.approx(10.0)
     rec = {(r.change_point, r.reference_stage, r.fraction): r.episodes for r in ns.recoveries}
-    assert rec == {(40, 0, 1.0): None, (40, 0, 0.9): None, (80, 1, 1.0): 2, (80, 1, 0.9): 2,
-                   (80, 0, 1.0): 12, (80, 0, 0.9): 12}
+    assert rec == {
+        (40, 0, 1.0): None,
+        (40, 0, 0.9): None,
+        (80, 1, 1.0): 2,
+        (80, 1, 0.9): 2,
+        (80, 0, 1.0): 12,
+        (80, 0, 0.9): 12,
+    }
 
     f4 = figure4_data(groups)["navigation"]
     assert f4.sizes == (32, 128, 256)
@@ -236,8 +273,14 @@ def test_write_report(tmp_path: Path) -> None:
     files = write_report(_write_fixture(tmp_path / "runs"), tmp_path / "out")
     names = {f.name for f in files}
     assert files[0].name == "report.md"
-    assert {"figure4.png", "figure5.png", "curves_navigation.png", "curves_navigation_zoom.png",
-            "curves_navigation-ns.png", "curves_navigation-ns_zoom.png"} <= names
+    assert {
+        "figure4.png",
+        "figure5.png",
+        "curves_navigation.png",
+        "curves_navigation_zoom.png",
+        "curves_navigation-ns.png",
+        "curves_navigation-ns_zoom.png",
+    } <= names
     for f in files[1:]:
         assert f.stat().st_size > 0 and f.read_bytes()[:8] == PNG_MAGIC
     md = files[0].read_text(encoding="utf-8")
@@ -248,7 +291,9 @@ def test_write_report(tmp_path: Path) -> None:
     assert "| MACPH | -45.00 | [-46.00, -44.00] | 0.91 | 1.58 | 170 | - | -44.43 | 2.86 | 50,000 |" in md
     assert "| MADDPG | -65.00 | [-66.00, -64.00] | 0.74 | 0.00 | 160 | - | -64.77 | 3.04 | 50,500 | 4 |" in md
     # Table 4, stage rows
-    assert "| MACPH | 0 | -50.00 | [-51.00, -49.00] | 0.87 | 2.83 | 32 | - | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
+    assert (
+        "| MACPH | 0 | -50.00 | [-51.00, -49.00] | 0.87 | 2.83 | 32 | - | +10.00% | -47.45 | 1.04 | - | +11.78% |" in md
+    )
     assert "|  | 40 | -60.00 | [-61.00, -59.00] | 0.94 | 2.83 | 72 | - |  | -53.06 | 0.69 | 56,700 |" in md
     assert "|  | 80 | -45.00 | [-46.00, -44.00] | 0.91 | 1.41 | 112 | - |  | -41.86 | 0.88 | 60,500 |" in md
     # recovery
@@ -261,8 +306,9 @@ def test_write_report(tmp_path: Path) -> None:
 
 
 def test_write_report_incomplete_and_short(tmp_path: Path) -> None:
-    d = write_record(tmp_path / "r", _config("macph", "navigation-ns", 2, 120, change_points=[40, 80]),
-                     np.zeros((2, 50)))
+    d = write_record(
+        tmp_path / "r", _config("macph", "navigation-ns", 2, 120, change_points=[40, 80]), np.zeros((2, 50))
+    )
     d2 = write_record(tmp_path / "s", _config("mac", "communication", 2, 1000, window=20), np.zeros((2, 60)))
     md = write_report([d, d2], tmp_path / "out")[0].read_text(encoding="utf-8")
     assert "incomplete: 50/120 episodes" in md
@@ -303,8 +349,13 @@ def test_runs_under_other_readings_are_their_own_rows(tmp_path) -> None:
 
     rng = np.random.default_rng(0)
     new = _config("macph", "navigation", 2, 40, learner=_learner())
-    old = _config("macph", "navigation", 2, 40, learner={"replay": {"kind": "composite", "recent": 128},
-                                                          "exploration": "param_noise", "apsn": {"sigma0": 0.2}})
+    old = _config(
+        "macph",
+        "navigation",
+        2,
+        40,
+        learner={"replay": {"kind": "composite", "recent": 128}, "exploration": "param_noise", "apsn": {"sigma0": 0.2}},
+    )
     write_record(tmp_path / "new", new, rng.normal(size=(2, 40)))
     write_record(tmp_path / "old", old, rng.normal(size=(2, 40)))
     groups = group_records([load_record(tmp_path / "new"), load_record(tmp_path / "old")])

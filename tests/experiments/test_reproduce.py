@@ -56,8 +56,12 @@ def test_reproduce_only_trains_the_named_jobs_and_refuses_unknown_names(tmp_path
     assert trained == ["communication-ns-macph", "communication-ns-maddpg"]
     proto = json.loads((tmp_path / "table5" / "protocol.json").read_text())
     status = {j["run_dir"].rsplit("/", 1)[-1]: j["status"] for j in proto["jobs"]}
-    assert status == {"communication-ns-ddpg": "new", "communication-ns-maddpg": "done",
-                      "communication-ns-matd3": "new", "communication-ns-macph": "done"}
+    assert status == {
+        "communication-ns-ddpg": "new",
+        "communication-ns-maddpg": "done",
+        "communication-ns-matd3": "new",
+        "communication-ns-macph": "done",
+    }
     # a later --only call's report still shows the jobs an earlier call trained
     again = runner.invoke(app, [*args, "--only", "ddpg"])
     assert again.exit_code == 0, again.output
@@ -67,6 +71,8 @@ def test_reproduce_only_trains_the_named_jobs_and_refuses_unknown_names(tmp_path
     assert bad.exit_code == 2 and "qmix" in bad.output and "not a preset or job" in bad.output
     rest = runner.invoke(app, args)  # the full target trains the other two and skips these
     assert rest.exit_code == 0, rest.output
-    statuses = {j["run_dir"].rsplit("/", 1)[-1]: j["status"]
-                for j in json.loads((tmp_path / "table5" / "protocol.json").read_text())["jobs"]}
+    statuses = {
+        j["run_dir"].rsplit("/", 1)[-1]: j["status"]
+        for j in json.loads((tmp_path / "table5" / "protocol.json").read_text())["jobs"]
+    }
     assert statuses["communication-ns-macph"] == "skipped" and statuses["communication-ns-matd3"] == "done"

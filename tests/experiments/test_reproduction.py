@@ -16,8 +16,15 @@ def _run(root: Path, job: str, level: float, noise: float, seed: int) -> None:
     rng = np.random.default_rng(seed)
     ret = level + noise * rng.standard_normal((5, 60_000))
     ret += rng.normal(0, 1.0, (5, 1))  # run-to-run spread
-    cfg = {"preset": job, "scenario": "navigation", "runs": 5, "episodes": 60_000, "change_points": [],
-           "eval_every": 500, "learner": {"replay": {"kind": "uniform"}, "exploration": "gumbel"}}
+    cfg = {
+        "preset": job,
+        "scenario": "navigation",
+        "runs": 5,
+        "episodes": 60_000,
+        "change_points": [],
+        "eval_every": 500,
+        "learner": {"replay": {"kind": "uniform"}, "exploration": "gumbel"},
+    }
     write_record(root / "table2" / f"navigation-{job}", cfg, ret)
 
 

@@ -17,7 +17,7 @@ COMM = EnvSpec(n_agents=2, obs_dim=21, act_heads=(5, 10))
 def random_batch(spec: EnvSpec, R: int, B: int, seed: int = 0, weights: torch.Tensor | None = None) -> Batch:
     """A random Batch of the documented shapes (soft actions: per-agent probability vectors per head)."""
     g = torch.Generator().manual_seed(seed)
-    N, od, ad = spec.n_agents, spec.obs_dim, spec.act_dim
+    N, od = spec.n_agents, spec.obs_dim
     act = torch.cat([torch.softmax(torch.randn(R, N, B, N, h, generator=g), -1) for h in spec.act_heads], -1)
     return Batch(
         obs=torch.randn(R, N, B, N, od, generator=g),
@@ -46,7 +46,7 @@ class FakeBuffer:
     def update_priorities(self, indices, td_abs) -> None:
         self.priority_calls.append((torch.as_tensor(indices).clone(), torch.as_tensor(td_abs).clone()))
 
-    def replace(self, **kw) -> "FakeBuffer":
+    def replace(self, **kw) -> FakeBuffer:
         return FakeBuffer(dataclasses.replace(self.batch, **kw))
 
 

@@ -6,8 +6,8 @@ import dataclasses
 
 import pytest
 
-from macph.learner.config import ReplayConfig
 from macph.learner import PRESETS, ApsnConfig, LearnerConfig, make_preset
+from macph.learner.config import ReplayConfig
 
 
 def test_defaults_are_maddpg():
@@ -73,8 +73,12 @@ EXPECTED = {
     "mac": dict(critic="central", twin_critics=False, exploration="gumbel", critic_loss="mse", kind="composite"),
     "map": dict(critic="central", twin_critics=False, exploration="param_noise", critic_loss="mse", kind="uniform"),
     "mah": dict(critic="central", twin_critics=False, exploration="gumbel", critic_loss="huber", kind="uniform"),
-    "macph": dict(critic="central", twin_critics=False, exploration="param_noise", critic_loss="huber", kind="composite"),
-    "macph-td3": dict(critic="central", twin_critics=True, exploration="param_noise", critic_loss="huber", kind="composite"),
+    "macph": dict(
+        critic="central", twin_critics=False, exploration="param_noise", critic_loss="huber", kind="composite"
+    ),
+    "macph-td3": dict(
+        critic="central", twin_critics=True, exploration="param_noise", critic_loss="huber", kind="composite"
+    ),
 }
 
 
@@ -83,7 +87,11 @@ def test_presets_resolve_to_documented_switches(name):
     c = make_preset(name)
     e = EXPECTED[name]
     assert (c.critic, c.twin_critics, c.exploration, c.critic_loss, c.replay.kind) == (
-        e["critic"], e["twin_critics"], e["exploration"], e["critic_loss"], e["kind"]
+        e["critic"],
+        e["twin_critics"],
+        e["exploration"],
+        e["critic_loss"],
+        e["kind"],
     )
     if c.twin_critics:
         assert (c.policy_delay, c.target_noise, c.target_noise_clip, c.n_critics) == (2, 0.2, 0.5, 2)
@@ -111,7 +119,9 @@ def test_make_preset_overrides_nested_and_flat():
 
 
 def test_make_preset_errors():
-    with pytest.raises(ValueError, match=r"unknown preset 'madpg'; valid presets: ddpg, maddpg, matd3, mac, map, mah, macph, macph-td3"):
+    with pytest.raises(
+        ValueError, match=r"unknown preset 'madpg'; valid presets: ddpg, maddpg, matd3, mac, map, mah, macph, macph-td3"
+    ):
         make_preset("madpg")
     with pytest.raises(ValueError, match=r"unknown LearnerConfig field\(s\) \['learning_rate'\]"):
         make_preset("maddpg", learning_rate=0.1)

@@ -124,6 +124,7 @@ def test_central_critic_input_is_all_obs_then_all_acts():
 def test_target_input_uses_target_actor_j_on_agent_js_next_obs():
     L = _learner("maddpg", R=2)
     b = random_batch(NAV, 2, B)
+
     # a "policy" that tags each action with its group (r, j) and echoes the first obs feature
     def policy(x):
         G = x.shape[0]
@@ -313,7 +314,11 @@ def test_critic_loss_switch_and_is_weights_in_the_update(name, loss):
     w = torch.linspace(0.1, 1.0, B).expand(2, 3, B).contiguous()
     buf = FakeBuffer(random_batch(NAV, 2, B, weights=w)).replace(rew=rew)
     s = L.update(buf, 0.4)
-    per = rew**2 if loss == "mse" else torch.nn.functional.huber_loss(rew, torch.zeros_like(rew), reduction="none", delta=1.0)
+    per = (
+        rew**2
+        if loss == "mse"
+        else torch.nn.functional.huber_loss(rew, torch.zeros_like(rew), reduction="none", delta=1.0)
+    )
     assert torch.allclose(s["critic_loss"], (w * per).mean(-1), atol=1e-6)
     assert torch.allclose(buf.priority_calls[-1][1], rew.abs())
 

@@ -124,7 +124,9 @@ class _Reference:
                         if nz is not None:
                             a = a + (nz * cfg.target_noise).clamp(-cfg.target_noise_clip, cfg.target_noise_clip)
                         a_next[:, j] = a
-                    qn = torch.stack([_mlp(critic_t[c * G + r * N + i], critic_in(i, nxt, a_next))[:, 0] for c in range(C)])
+                    qn = torch.stack(
+                        [_mlp(critic_t[c * G + r * N + i], critic_in(i, nxt, a_next))[:, 0] for c in range(C)]
+                    )
                     y = batch.rew[r, i] + cfg.gamma * (1 - batch.done[r, i]) * qn.min(dim=0).values
                 for c in range(C):
                     q = _mlp(critic[c * G + r * N + i], critic_in(i, batch.obs[r, i], batch.act[r, i]))[:, 0]
@@ -168,7 +170,12 @@ class _Reference:
         return tds
 
     def stacked(self, key):
-        nets = {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_t, "critic_target": self.critic_t}[key]
+        nets = {
+            "actor": self.actor,
+            "critic": self.critic,
+            "actor_target": self.actor_t,
+            "critic_target": self.critic_t,
+        }[key]
         return [torch.stack([net[k].detach() for net in nets]) for k in range(len(nets[0]))]
 
 
@@ -351,9 +358,16 @@ def test_loop_stores_aligned_transitions_with_zero_done_and_soft_actions(tmp_pat
     from macph.training.loop import Trainer
 
     over = {
-        "episodes": 4, "runs": 2, "learner.batch_size": 32, "learning_starts": 40, "update_every": 10,
-        "tensorboard": False, "learner.replay.capacity": 1000, "learner.replay.recent": 8,
-        "eval_every": 2, "checkpoint_every": 4,
+        "episodes": 4,
+        "runs": 2,
+        "learner.batch_size": 32,
+        "learning_starts": 40,
+        "update_every": 10,
+        "tensorboard": False,
+        "learner.replay.capacity": 1000,
+        "learner.replay.recent": 8,
+        "eval_every": 2,
+        "checkpoint_every": 4,
     }
     t = Trainer(build_config("macph", "communication", overrides=over), tmp_path / "run", progress=False)
     t.train()

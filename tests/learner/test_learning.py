@@ -18,6 +18,7 @@ def test_one_step_game_is_learned(name):
     Greedy action probability on action 1 must rise well above the initial ~1/3 within 150 updates.
     """
     from macph.buffers.replay import make_buffer
+
     R, Bsz = 2, 64
     cfg = make_preset(name, batch_size=Bsz, replay={"capacity": 512, "recent": 16})
     L = Learner(cfg, SPEC, R, seed=0)
@@ -26,7 +27,7 @@ def test_one_step_game_is_learned(name):
     ones = np.ones((R, SPEC.n_agents), np.float32)
     test_obs = rng.standard_normal((R, 32, SPEC.n_agents, SPEC.obs_dim)).astype(np.float32)
     start = L.act(test_obs, explore=False)[..., 1].mean()
-    for step in range(150):
+    for _ in range(150):
         for _ in range(4):
             L.reset_noise()
             obs = rng.standard_normal((R, SPEC.n_agents, SPEC.obs_dim)).astype(np.float32)

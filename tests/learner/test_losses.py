@@ -21,7 +21,9 @@ def test_huber_hand_values():
 
 def test_huber_matches_torch_and_gradient():
     x = torch.linspace(-4, 4, 81, requires_grad=True)
-    assert torch.allclose(huber(x, 1.5), torch.nn.functional.huber_loss(x, torch.zeros(81), reduction="none", delta=1.5))
+    assert torch.allclose(
+        huber(x, 1.5), torch.nn.functional.huber_loss(x, torch.zeros(81), reduction="none", delta=1.5)
+    )
     huber(x, 1.0).sum().backward()
     assert torch.allclose(x.grad, x.detach().clamp(-1, 1), atol=1e-6)  # δ inside, ±Δ outside
 

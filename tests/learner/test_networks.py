@@ -14,7 +14,14 @@ from .conftest import NAV
 
 def test_init_is_glorot_uniform_with_zero_biases():
     p = init_mlp(layer_sizes(18, 5), (2, 3, 4), run_generators(0, 3, 0))
-    assert [tuple(t.shape) for t in p] == [(24, 18, 64), (24, 1, 64), (24, 64, 64), (24, 1, 64), (24, 64, 5), (24, 1, 5)]
+    assert [tuple(t.shape) for t in p] == [
+        (24, 18, 64),
+        (24, 1, 64),
+        (24, 64, 64),
+        (24, 1, 64),
+        (24, 64, 5),
+        (24, 1, 5),
+    ]
     for w, (fi, fo) in zip(p[0::2], [(18, 64), (64, 64), (64, 5)]):
         lim = math.sqrt(6 / (fi + fo))
         assert w.abs().max() <= lim and w.abs().max() > 0.9 * lim

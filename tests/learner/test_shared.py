@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from macph.buffers import ReplayConfig, make_buffer
+from macph.buffers import make_buffer
 from macph.learner import Learner, make_preset
 from macph.learner.losses import gumbel_softmax
 
@@ -32,7 +32,11 @@ def _shared_batch(spec, R, seed=0):
         return x[:, :1].expand(x.shape[0], N, *x.shape[2:])
 
     return dataclasses.replace(
-        full, obs=bc(full.obs), act=bc(full.act), next_obs=bc(full.next_obs), weights=bc(full.weights),
+        full,
+        obs=bc(full.obs),
+        act=bc(full.act),
+        next_obs=bc(full.next_obs),
+        weights=bc(full.weights),
         indices=bc(full.indices),
     )
 

@@ -107,8 +107,9 @@ def test_one_dimensional_curve_is_one_run() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(
-    arrays(np.float64, st.tuples(st.integers(1, 4), st.integers(1, 30)),
-           elements=st.floats(-100, 100, allow_nan=False)),
+    arrays(
+        np.float64, st.tuples(st.integers(1, 4), st.integers(1, 30)), elements=st.floats(-100, 100, allow_nan=False)
+    ),
     st.data(),
 )
 def test_converged_point_properties(curve: np.ndarray, data: st.DataObject) -> None:

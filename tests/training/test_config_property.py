@@ -41,7 +41,9 @@ FIELDS = {
 def configs(draw):
     scenario = draw(st.sampled_from(["navigation", "communication", "navigation-ns", "communication-ns", "maze"]))
     keys = draw(st.lists(st.sampled_from(sorted(FIELDS)), unique=True, max_size=4))
-    over = {k: draw(st.one_of(FIELDS[k], junk) if draw(st.booleans()) and k != "change_points" else FIELDS[k]) for k in keys}
+    over = {
+        k: draw(st.one_of(FIELDS[k], junk) if draw(st.booleans()) and k != "change_points" else FIELDS[k]) for k in keys
+    }
     over.setdefault("learner.hidden", 8)
     over.setdefault("learner.batch_size", 16)
     over.setdefault("learner.replay.capacity", 100)
@@ -65,7 +67,13 @@ def test_config_is_accepted_and_trains_or_rejected_clearly(case):
         event("rejected")
         msg = str(exc)
         assert "\n" not in msg
-        named = [k.split(".")[-1] for k in over] + ["preset", "scenario", "change_points", "learning_starts", "batch_size"]
+        named = [k.split(".")[-1] for k in over] + [
+            "preset",
+            "scenario",
+            "change_points",
+            "learning_starts",
+            "batch_size",
+        ]
         assert any(n in msg for n in named), msg
         return
     event("accepted")

@@ -1,7 +1,6 @@
 """Real subprocesses: Ctrl-C and SIGKILL leave a readable run directory that --resume continues."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -20,8 +19,25 @@ EPISODES = 300
 
 def _cmd(out, *extra):
     sets = [f"--set={k}={v}" for k, v in {**TINY, "checkpoint_every": 5}.items()]
-    return [sys.executable, "-m", "macph.cli", "train", "--preset", "mac", "--scenario", "navigation",
-            "--runs", "2", "--episodes", str(EPISODES), "--out", str(out), "--no-progress", *sets, *extra]
+    return [
+        sys.executable,
+        "-m",
+        "macph.cli",
+        "train",
+        "--preset",
+        "mac",
+        "--scenario",
+        "navigation",
+        "--runs",
+        "2",
+        "--episodes",
+        str(EPISODES),
+        "--out",
+        str(out),
+        "--no-progress",
+        *sets,
+        *extra,
+    ]
 
 
 def _start_and_wait_for_checkpoint(out, min_episode=10, timeout=120):
@@ -43,8 +59,12 @@ def _start_and_wait_for_checkpoint(out, min_episode=10, timeout=120):
 
 
 def _resume(out):
-    res = subprocess.run([sys.executable, "-m", "macph.cli", "train", "--resume", str(out), "--no-progress"],
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-m", "macph.cli", "train", "--resume", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     return res
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from macph.envs import make_vec_env
-from macph.training import run_training
 from macph.experiments.records import load_record
+from macph.training import run_training
 
 pytestmark = pytest.mark.slow
 
@@ -31,8 +31,13 @@ def random_policy_return(episodes=200, seed=123):
 @pytest.mark.parametrize("preset", ["maddpg", "macph"])
 def test_learns_to_beat_a_random_policy(tmp_path, preset):
     baseline = random_policy_return()
-    status, out = run_training(preset, "navigation", overrides={"runs": 2, "episodes": 5000, "eval_every": 250,
-                                                                "tensorboard": False}, out=tmp_path / preset, progress=False)
+    status, out = run_training(
+        preset,
+        "navigation",
+        overrides={"runs": 2, "episodes": 5000, "eval_every": 250, "tensorboard": False},
+        out=tmp_path / preset,
+        progress=False,
+    )
     assert status == "done"
     last = load_record(out).returns[:, -500:].mean()
     # random play scores about -150 per episode; a learned policy covers the landmarks

@@ -40,9 +40,17 @@ def test_new_records_load_unchanged_without_a_note(tmp_path: Path) -> None:
 
 def test_training_identity_ignores_what_the_switches_never_read() -> None:
     a = build_config("maddpg", "navigation")
-    b = build_config("maddpg", "navigation", overrides={"learner.replay.recent_weight": "one",
-                                                         "learner.apsn.sample": False, "greedy_eval_episodes": 10,
-                                                         "checkpoint_every": 7, "tensorboard": False})
+    b = build_config(
+        "maddpg",
+        "navigation",
+        overrides={
+            "learner.replay.recent_weight": "one",
+            "learner.apsn.sample": False,
+            "greedy_eval_episodes": 10,
+            "checkpoint_every": 7,
+            "tensorboard": False,
+        },
+    )
     assert training_identity(a) == training_identity(b) and config_digest(a) == config_digest(b)
     c = build_config("macph", "navigation", overrides={"learner.replay.recent_weight": "one"})
     assert training_identity(c) != training_identity(build_config("macph", "navigation"))

@@ -26,8 +26,7 @@ def test_preset_trains_on_scenario(tmp_path, tiny, preset, scenario):
 @pytest.mark.parametrize("scenario", ["navigation-ns", "communication"])
 @pytest.mark.parametrize("preset", ["ddpg", "maddpg", "matd3", "macph"])
 def test_preset_trains_with_shared_params(tmp_path, tiny, preset, scenario):
-    over = {**tiny, "runs": 2, "episodes": 12, "checkpoint_every": 12, "envs_per_run": 2,
-            "learner.share_params": True}
+    over = {**tiny, "runs": 2, "episodes": 12, "checkpoint_every": 12, "envs_per_run": 2, "learner.share_params": True}
     if scenario.endswith("-ns"):
         over["change_points"] = [4, 8]
     cfg = build_config(preset, scenario, overrides=over)

@@ -10,7 +10,7 @@ import torch
 from macph.experiments.records import load_record
 from macph.training import run_training
 from macph.training.api import load_trainer
-from macph.training.config import build_config, replace
+from macph.training.config import build_config
 from macph.training.loop import RunDirError, Trainer
 
 
@@ -91,8 +91,14 @@ def test_refuses_a_directory_holding_another_run(tmp_path, tiny):
 
 def test_overwrite_replaces(tmp_path, tiny):
     _train(tmp_path, "r", tiny)
-    status, out = run_training("macph", "navigation-ns", overrides={**tiny, "runs": 1, "episodes": 10, "change_points": [3, 6]},
-                               out=tmp_path / "r", overwrite=True, progress=False)
+    status, out = run_training(
+        "macph",
+        "navigation-ns",
+        overrides={**tiny, "runs": 1, "episodes": 10, "change_points": [3, 6]},
+        out=tmp_path / "r",
+        overwrite=True,
+        progress=False,
+    )
     assert status == "done" and load_record(out).returns.shape == (1, 10)
 
 
@@ -140,8 +146,15 @@ def test_tensorboard_logs_losses_sigma_priorities_returns(tmp_path, tiny):
     ea = EventAccumulator(str(out / "tb"))
     ea.Reload()
     tags = set(ea.Tags()["scalars"])
-    assert {"train/return", "train/critic_loss", "train/actor_loss", "train/sigma",
-            "replay/max_priority", "replay/mean_leaf_priority", "apsn/sigma_run1_agent2"} <= tags
+    assert {
+        "train/return",
+        "train/critic_loss",
+        "train/actor_loss",
+        "train/sigma",
+        "replay/max_priority",
+        "replay/mean_leaf_priority",
+        "apsn/sigma_run1_agent2",
+    } <= tags
     returns = [e.value for e in ea.Scalars("train/return")]
     assert len(returns) == 6 and np.allclose(returns[-1], load_record(out).returns[:, -5:].mean(), rtol=1e-5)
 
