@@ -17,6 +17,7 @@ RANK = {
     "spec": 0,
     "configs": 0,
     "provenance": 0,
+    "rundir": 0,
 }
 """A layer may import only layers of lower rank (and itself); learner and envs never meet."""
 

@@ -42,9 +42,9 @@ A run directory (one configuration trained for R runs in lockstep) holds:
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,9 +67,11 @@ __all__ = [
     "find_records",
 ]
 
-CONFIG_FILE = "config.yaml"
-RETURNS_FILE = "returns.npy"
-META_FILE = "meta.json"
+from macph.rundir import CONFIG as CONFIG_FILE  # noqa: E402 - the run-directory format, one owner
+from macph.rundir import META as META_FILE  # noqa: E402
+from macph.rundir import RETURNS as RETURNS_FILE  # noqa: E402
+from macph.rundir import atomic_write_bytes  # noqa: E402
+
 DEFAULT_EVAL_EVERY = 500
 _FINE_RATIO = 5  # the paper: curves every 500 episodes, zoomed views every 100
 
@@ -175,17 +177,11 @@ def _plain(value: Any) -> Any:
 
 
 def _atomic_write(path: Path, write: Any, mode: str) -> None:
-    # Temp file in the same directory so os.replace is an atomic rename on one filesystem.
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Render with ``write(fh)`` into memory, then write atomically (:func:`macph.rundir.atomic_write_bytes`)."""
+    buf = io.BytesIO() if "b" in mode else io.StringIO()
+    write(buf)
+    data = buf.getvalue()
+    atomic_write_bytes(path, data if isinstance(data, bytes) else data.encode())
 
 
 def _check_returns(returns: np.ndarray, runs: int, episodes: int, where: Path) -> np.ndarray:

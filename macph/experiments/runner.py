@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from macph.experiments.protocols import PROTOCOLS, Job, Protocol, get_protocol
+from macph.rundir import CONFIG, FINISHED, has_checkpoint, read_status
 
 GREEDY_EVAL_EPISODES = 10
 """Noise-free evaluation episodes per evaluation point in every protocol job (logged beside the
@@ -76,17 +77,9 @@ def job_specs(protocol: Protocol, out: Path, scale: float, runs: int, progress: 
 
 def job_status(run_dir: Path) -> str:
     """done | partial | new, from the run directory's meta.json and checkpoint."""
-    meta = run_dir / "meta.json"
-    if meta.exists():
-        try:
-            status = json.loads(meta.read_text()).get("status")
-        except (json.JSONDecodeError, OSError):
-            status = None
-        if status in ("done", "done-with-failed-runs"):
-            return "done"
-    if (run_dir / "checkpoint.pt").exists() or (run_dir / "checkpoint.pt.prev").exists():
-        return "partial"
-    return "new"
+    if read_status(run_dir) in FINISHED:
+        return "done"
+    return "partial" if has_checkpoint(run_dir) else "new"
 
 
 def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
@@ -102,7 +95,7 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     cfg = resolve_train_config(spec.preset, spec.scenario, overrides=spec.overrides)
     status = job_status(run_dir)
     if status != "new":
-        saved = load_config(run_dir / "config.yaml")
+        saved = load_config(run_dir / CONFIG)
         if training_identity(saved) != training_identity(cfg):  # records-only fields may differ
             raise ValueError(
                 f"{run_dir} holds a run with a different config (another --scale, --runs or reading?); "
@@ -221,8 +214,8 @@ def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
     for p in map(Path, paths):
         if not p.exists():
             raise ValueError(f"{p} does not exist")
-        if (p / "config.yaml").exists():
+        if (p / CONFIG).exists():
             found.append(p)
         else:
-            found.extend(sorted(c.parent for c in p.rglob("config.yaml")))
+            found.extend(sorted(c.parent for c in p.rglob(CONFIG)))
     return found

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from macph.configs import ConfigError
+from macph.rundir import CONFIG, DONE
 from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
 from macph.training.loop import RunDirError, Trainer, make_env
 
@@ -54,7 +55,7 @@ def run_training(
     """Train (or resume) a run; returns ``(status, run_dir)``; status is done or interrupted."""
     if resume is not None:
         run_dir = Path(resume)
-        cfg_path = run_dir / "config.yaml"
+        cfg_path = run_dir / CONFIG
         if not cfg_path.exists():
             raise RunDirError(f"--resume: {run_dir} holds no run (no config.yaml)")
         notes: list[str] = []
@@ -72,7 +73,7 @@ def run_training(
 
             atomic_write_bytes(cfg_path, dump_config(trainer.cfg).encode())
         if trainer.state.episode >= cfg.episodes:
-            return "done", run_dir
+            return DONE, run_dir
         return trainer.train(), run_dir
     cfg = resolve_train_config(preset, scenario, runs, episodes, seed, config_file, overrides)
     run_dir = Path(out) if out is not None else Path("runs") / f"{cfg.preset}-{cfg.scenario}"
@@ -87,9 +88,9 @@ def load_trainer(run_dir: str | Path) -> Trainer:
     damaged (with a warning). Nothing in the run directory is written, so an eval during a training
     cannot touch its records."""
     run_dir = Path(run_dir)
-    if not (run_dir / "config.yaml").exists():
+    if not (run_dir / CONFIG).exists():
         raise RunDirError(f"{run_dir} holds no run (no config.yaml)")
-    cfg = load_config(run_dir / "config.yaml")
+    cfg = load_config(run_dir / CONFIG)
     warn = lambda msg: print(msg, file=sys.stderr) if msg.startswith("warning") else None  # noqa: E731
     return Trainer(cfg, run_dir, resume=True, progress=False, log=warn, readonly=True)
 

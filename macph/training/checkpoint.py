@@ -17,6 +17,8 @@ from typing import Any
 
 import torch
 
+from macph.rundir import _fsync_dir, atomic_write_bytes  # noqa: F401 - atomic_write_bytes: re-exported
+
 MAGIC = b"MACPHCK\x00"
 FORMAT_VERSION = 1
 _HEADER = len(MAGIC) + 4 + 32
@@ -24,18 +26,6 @@ _HEADER = len(MAGIC) + 4 + 32
 
 class CheckpointError(RuntimeError):
     """A checkpoint is missing, truncated, corrupted or from an unknown format version."""
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and an atomic rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
 
 
 class _HashingWriter:
@@ -97,17 +87,6 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
         os.replace(path, path.with_name(path.name + ".prev"))
     os.replace(tmp, path)
     _fsync_dir(path.parent)
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:  # make the rename durable too
-        dir_fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:
-        pass
 
 
 def _read(path: Path) -> dict[str, Any]:

@@ -40,6 +40,25 @@ from macph.envs import make_vec_env
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner, LearnerConfig
 from macph.provenance import environment
+from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
+    CHECKPOINT,
+    CHECKPOINT_PREV,
+    CONFIG,
+    DONE,
+    DONE_WITH_FAILED_RUNS,
+    EVALS,
+    FAILED,
+    INTERRUPTED,
+    META,
+    PAUSED,
+    RETURNS,
+    RUNNING,
+    SUMMARY,
+    TENSORBOARD,
+    RunDirError,
+    acquire_lock,
+    has_checkpoint,
+)
 from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
 from macph.training.config import (
     TrainConfig,
@@ -52,13 +71,8 @@ from macph.training.config import (
 )
 from macph.training.memory import check_memory
 
-CHECKPOINT = "checkpoint.pt"
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
 """Wall-clock split of the loop kept in ``Trainer.timer`` (seconds; update includes sampling and priorities)."""
-
-
-class RunDirError(RuntimeError):
-    """The run directory cannot be used as asked (holds another run, holds no run, ...)."""
 
 
 @dataclass
@@ -178,27 +192,11 @@ class Trainer:
         if resume:
             self._restore()
         else:
-            self._write_meta("running")
+            self._write_meta(RUNNING)
 
     # ------------------------------------------------------------------ run directory
     def _acquire_lock(self):  # noqa: ANN202 - an open file object
-        """Hold an exclusive lock on the run directory while this trainer lives.
-
-        Two trainings writing one directory would corrupt each other's records; the OS releases the
-        lock when the process ends, even on SIGKILL."""
-        import fcntl
-
-        self.out.mkdir(parents=True, exist_ok=True)
-        try:
-            fh = open(self.out / ".lock", "a+")
-        except OSError as exc:
-            raise RunDirError(f"cannot write to the run directory {self.out}: {exc.strerror}") from None
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise RunDirError(f"{self.out} is in use by another training (its .lock is held)") from None
-        return fh
+        return acquire_lock(self.out)
 
     def release(self) -> None:
         """Give up the run directory's lock (also happens when the process ends)."""
@@ -207,7 +205,7 @@ class Trainer:
             self._lock = None
 
     def _has_checkpoint(self) -> bool:
-        return (self.out / CHECKPOINT).exists() or (self.out / (CHECKPOINT + ".prev")).exists()
+        return has_checkpoint(self.out)
 
     def _prepare_dir(self, resume: bool, overwrite: bool) -> bool:
         """Claim the run directory; returns whether there is a checkpoint to restore.
@@ -215,7 +213,7 @@ class Trainer:
         A directory that holds a run's config but no checkpoint yet (refused, failed or killed before
         its first checkpoint) has nothing to lose: training it again, or resuming it, starts it from
         scratch with a note instead of refusing."""
-        cfg_path = self.out / "config.yaml"
+        cfg_path = self.out / CONFIG
         if resume and self._has_checkpoint():
             if self._want_lock:
                 self._lock = self._acquire_lock()
@@ -247,7 +245,7 @@ class Trainer:
         if self._want_lock:
             self._lock = self._acquire_lock()
             self._clean_stale_tmp()
-        for name in (CHECKPOINT, CHECKPOINT + ".prev", "returns.npy", "evals.csv", "meta.json"):
+        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, EVALS, META):
             (self.out / name).unlink(missing_ok=True)
         atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
         return False
@@ -283,12 +281,12 @@ class Trainer:
             "environment": self._environment,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
-        atomic_write_bytes(self.out / "meta.json", json.dumps(meta, indent=2).encode())
+        atomic_write_bytes(self.out / META, json.dumps(meta, indent=2).encode())
 
     def _write_returns(self) -> None:
         buf = io.BytesIO()
         np.save(buf, self.returns[:, : self.state.episode])
-        atomic_write_bytes(self.out / "returns.npy", buf.getvalue())
+        atomic_write_bytes(self.out / RETURNS, buf.getvalue())
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> None:
@@ -305,7 +303,7 @@ class Trainer:
         }
         save_checkpoint(self.out / CHECKPOINT, state)
         self._write_returns()
-        self._write_meta("running")
+        self._write_meta(RUNNING)
 
     def _restore(self) -> None:
         try:
@@ -397,19 +395,19 @@ class Trainer:
             if self._stop and len(self.failed) == cfg.runs:
                 # every run diverged: a failure, not an interruption; the last checkpoint (if any) is kept
                 self._write_returns()
-                self._write_meta("failed")
+                self._write_meta(FAILED)
                 self.log(
                     f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); nothing to continue"
                 )
-                return "failed"
+                return FAILED
             if self._stop:
                 self.checkpoint()
-                self._write_meta("interrupted")
+                self._write_meta(INTERRUPTED)
                 self.log(
                     f"interrupted at episode {self.state.episode}; checkpoint written. "
                     f"Continue with: macph train --resume {self.out}"
                 )
-                return "interrupted"
+                return INTERRUPTED
             ep = self.state.episode
             t0 = clock()
             obs = env.reset(ep)
@@ -467,10 +465,10 @@ class Trainer:
             timer["logging"] += clock() - t5
         if self.state.episode < cfg.episodes:
             self.checkpoint()
-            self._write_meta("paused")
-            return "paused"
+            self._write_meta(PAUSED)
+            return PAUSED
         self._finish()
-        return "done"
+        return DONE
 
     def _beta(self) -> float:
         """PER's β, annealed linearly from beta0 to 1 over the training's steps."""
@@ -542,7 +540,7 @@ class Trainer:
         return total / episodes
 
     def _append_eval(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
-        path = self.out / "evals.csv"
+        path = self.out / EVALS
         new = not path.exists()
         with open(path, "a", newline="") as fh:
             w = csv.writer(fh)
@@ -568,7 +566,7 @@ class Trainer:
 
     def _rewrite_evals(self) -> None:
         """Rebuild evals.csv from the returns (after a resume, rows past the checkpoint are dropped)."""
-        path = self.out / "evals.csv"
+        path = self.out / EVALS
         old: dict[int, list[str]] = {}
         if path.exists():
             with open(path, newline="") as fh:
@@ -592,7 +590,7 @@ class Trainer:
         if self._writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
-            self._writer = SummaryWriter(str(self.out / "tb"), purge_step=ep)
+            self._writer = SummaryWriter(str(self.out / TENSORBOARD), purge_step=ep)
         w = self._writer
         w.add_scalar("train/return", float(np.nanmean(per_run)), ep)
         for r, v in enumerate(per_run):
@@ -617,7 +615,7 @@ class Trainer:
         w.flush()
 
     def _finish(self) -> None:
-        status = "done" if not self.failed else "done-with-failed-runs"
+        status = DONE if not self.failed else DONE_WITH_FAILED_RUNS
         self._write_meta(status)
         self.write_summary()  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
 
@@ -663,6 +661,6 @@ class Trainer:
             "",
             "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt",
         ]
-        path = self.out / "summary.md"
+        path = self.out / SUMMARY
         atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
         return path
