@@ -155,6 +155,10 @@ class ReplayBuffer(ABC):
     def _tree_bytes_per_slot_per_run(self) -> int:
         return 0
 
+    def stats(self) -> dict[str, float]:
+        """Scalars worth logging about the buffer's state (none for uniform replay)."""
+        return {}
+
     # ------------------------------------------------------------------ writing
     def add(
         self,
@@ -394,6 +398,17 @@ class PrioritisedReplay(ReplayBuffer):
 
     def _on_add(self) -> None:
         self._pending += 1
+
+    def stats(self) -> dict[str, float]:
+        """``mean_leaf_priority`` (leaves hold p^alpha, averaged over slots and trees) and ``max_priority``
+        (the running max of p itself, over trees)."""
+        if not len(self):
+            return {}
+        self.flush()
+        return {
+            "mean_leaf_priority": float(np.mean(self.tree.total()) / len(self)),
+            "max_priority": float(np.max(self._max_p)),
+        }
 
     def flush(self) -> None:
         """Write max-priority leaves for the transitions added since the last flush."""

@@ -597,12 +597,8 @@ class Trainer:
             w.add_scalar(f"train/return_run{r}", float(v), ep)
         if greedy is not None:
             w.add_scalar("eval/greedy_return", float(greedy.mean()), ep)
-        tree = getattr(self.buffer, "tree", None)
-        if tree is not None and len(self.buffer):
-            self.buffer.flush()
-            # priorities' statistics: leaves hold p^alpha; max is the running max of p itself
-            w.add_scalar("replay/mean_leaf_priority", float(np.mean(tree.total()) / len(self.buffer)), ep)
-            w.add_scalar("replay/max_priority", float(np.max(self.buffer.max_priority)), ep)
+        for key, value in self.buffer.stats().items():
+            w.add_scalar(f"replay/{key}", value, ep)
         for key, values in self._stats.items():
             arr = np.stack(values)  # [updates, R, ...]
             with np.errstate(all="ignore"):

@@ -161,3 +161,14 @@ def test_staging_never_hands_out_a_draw_on_a_t_slot() -> None:
     b = buf.sample(4, 0.4)
     d = b.indices[0, 0, 2:].numpy()
     assert not np.isin(d, [38, 39]).any() and np.isfinite(b.weights.numpy()).all()
+
+
+def test_buffers_report_their_own_statistics() -> None:
+    """Leaves 1, 2, 4, 8 (alpha 1) in one tree: mean leaf 15 / 4; the running max priority 8."""
+    buf = _filled(4, capacity=4, recent=1)
+    assert set(buf.stats()) == {"mean_leaf_priority", "max_priority"}
+    buf.update_priorities(torch.tensor([[[0, 0, 1, 2, 3]]]), torch.tensor([[[0.0, 1.0, 2.0, 4.0, 8.0]]]))
+    s = buf.stats()
+    assert s["mean_leaf_priority"] == pytest.approx(15 / 4) and s["max_priority"] == pytest.approx(8.0)
+    uniform = make_buffer(ReplayConfig(kind="uniform", capacity=4), 1, 1, OD, AD, seed=0)
+    assert uniform.stats() == {}
