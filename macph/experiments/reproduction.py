@@ -145,7 +145,8 @@ def _assess(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, 
         unit = "{:,.0f}"
     d = _bootstrap_diff(ca, cb, stat)
     fmt = lambda v: unit.format(v)  # noqa: E731
-    return [("final", fmt(stat(ca)), fmt(stat(cb)), f"{d.value:+.2f} [{d.low:.2f}, {d.high:.2f}]", verdict(d, n))]
+    dfmt = "{:+,.0f} [{:,.0f}, {:,.0f}]" if claim.kind == "converged" else "{:+.2f} [{:.2f}, {:.2f}]"
+    return [("final", fmt(stat(ca)), fmt(stat(cb)), dfmt.format(d.value, d.low, d.high), verdict(d, n))]
 
 
 def _ci(iv: Interval) -> str:
