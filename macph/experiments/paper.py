@@ -213,7 +213,9 @@ FIGURE5_QUOTES: dict[str, dict[str, HeatmapQuote]] = {
     },
 }
 
-WINDOWS: dict[str, int] = {"navigation": 40, "communication": 20}
+from macph.metrics import WINDOWS  # noqa: E402 - one definition, in the metrics layer
+
+WINDOWS = WINDOWS
 """Window size M of Tables 2-5 by scenario family (Sections 5.2 and 5.3)."""
 SENSITIVITY_WINDOW = 10
 """Window size M of the sensitivity studies, Figures 4-5 (Section 5.1)."""

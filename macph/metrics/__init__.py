@@ -5,6 +5,7 @@ See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, conve
 """
 
 from macph.metrics.curves import (
+    WINDOWS,
     as_curve,
     converged_episode,
     converged_point,
@@ -24,6 +25,7 @@ from macph.metrics.stages import (
 )
 
 __all__ = [
+    "WINDOWS",
     "StageMetrics",
     "as_curve",
     "converged_episode",

@@ -31,6 +31,10 @@ __all__ = [
 _REL_TOL = 1e-12
 
 
+WINDOWS: dict[str, int] = {"navigation": 40, "communication": 20}
+"""Window size M (evaluation points) of the paper's Tables 2-5 by scenario family (Sections 5.2, 5.3)."""
+
+
 def as_curve(curve: np.ndarray, name: str = "curve") -> np.ndarray:
     """Return ``curve`` as a float64 ``[R, P]`` array; a 1-D input is one run (``[1, P]``)."""
     arr = np.asarray(curve, dtype=np.float64)

@@ -16,7 +16,6 @@ Run directory (the run's record)::
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -54,7 +53,6 @@ from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
     RETURNS,
     RUNNING,
     SUMMARY,
-    TENSORBOARD,
     RunDirError,
     acquire_lock,
     has_checkpoint,
@@ -69,7 +67,10 @@ from macph.training.config import (
     replace,
     training_identity,
 )
+from macph.training.evaluation import greedy_returns
+from macph.training.logger import RunLogger
 from macph.training.memory import check_memory
+from macph.training.summary import summary_text
 
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
 """Wall-clock split of the loop kept in ``Trainer.timer`` (seconds; update includes sampling and priorities)."""
@@ -186,7 +187,7 @@ class Trainer:
         self.failed: dict[int, str] = {}
         self._stats: dict[str, list[np.ndarray]] = {}
         self._stop = False
-        self._writer = None
+        self.logger = RunLogger(self.out, cfg.runs, self.spec.n_agents, cfg.eval_every, cfg.tensorboard)
         self.timer: dict[str, float] = dict.fromkeys(TIMED_PHASES, 0.0)
         self._environment = environment()  # lock digest and installed packages, once per process
         if resume:
@@ -331,7 +332,7 @@ class Trainer:
         self._stats = state.get("stats", {})
         # the evaluation log after the checkpoint is rebuilt from the restored returns (a training only)
         if not self.readonly:
-            self._rewrite_evals()
+            self.logger.rewrite(self.returns, self.state.episode)
 
     def _check_identity(self, saved: dict | None, used: Path) -> None:
         """The checkpoint must hold the run the directory records (``episodes`` may have been extended)."""
@@ -378,9 +379,7 @@ class Trainer:
             signal.signal(signal.SIGINT, old_handler)
             if bar is not None:
                 bar.close()
-            if self._writer is not None:
-                self._writer.close()
-                self._writer = None
+            self.logger.close()
         return status
 
     def _loop(self, bar, until: int) -> str:
@@ -521,94 +520,15 @@ class Trainer:
         with np.errstate(all="ignore"):
             per_run = block.mean(axis=1)
         greedy = self.greedy_returns(self.cfg.greedy_eval_episodes) if self.cfg.greedy_eval_episodes else None
-        self._append_eval(ep, per_run, greedy)
-        self._tensorboard(ep, per_run, greedy)
+        self.logger.append(ep, per_run, greedy)
+        self.logger.tensorboard(ep, per_run, greedy, self.buffer.stats(), self._stats)
         self._stats = {}
 
     def greedy_returns(self, episodes: int, phase_episode: int | None = None) -> np.ndarray:
         """Mean team return per run of ``episodes`` greedy (noise-free) episodes, in the phase of
         ``phase_episode`` (default: the current episode). Uses its own world so training is untouched."""
-        cfg = self.cfg
-        env = make_env(cfg, num_worlds=cfg.runs, seed=cfg.seed + 7_919)
         ep_idx = self.state.episode if phase_episode is None else phase_episode
-        total = np.zeros(cfg.runs)
-        for _ in range(episodes):
-            obs = env.reset(ep_idx)
-            for _ in range(cfg.episode_length):
-                obs, rew, _ = env.step(self.learner.act(obs, explore=False))
-                total += rew.mean(axis=1)
-        return total / episodes
-
-    def _append_eval(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
-        path = self.out / EVALS
-        new = not path.exists()
-        with open(path, "a", newline="") as fh:
-            w = csv.writer(fh)
-            if new:
-                w.writerow(self._eval_header())
-            w.writerow(self._eval_row(ep, per_run, greedy))
-
-    def _eval_header(self) -> list[str]:
-        R = self.cfg.runs
-        return (
-            ["episode", "mean_return", "original_view"]
-            + [f"run{r}" for r in range(R)]
-            + ["greedy_mean"]
-            + [f"greedy_run{r}" for r in range(R)]
-        )
-
-    def _eval_row(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> list[Any]:
-        with np.errstate(all="ignore"):
-            mean = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
-        g = [""] * (self.cfg.runs + 1) if greedy is None else [float(greedy.mean()), *map(float, greedy)]
-        # the original MADDPG logged the sum over agents of the shared reward: N x our team return
-        return [ep, mean, self.spec.n_agents * mean, *map(float, per_run), *g]
-
-    def _rewrite_evals(self) -> None:
-        """Rebuild evals.csv from the returns (after a resume, rows past the checkpoint are dropped)."""
-        path = self.out / EVALS
-        old: dict[int, list[str]] = {}
-        if path.exists():
-            with open(path, newline="") as fh:
-                rows = list(csv.reader(fh))
-            old = {int(r[0]): r for r in rows[1:] if r and r[0].isdigit()}
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(self._eval_header())
-        every = self.cfg.eval_every
-        for ep in range(every, self.state.episode + 1, every):
-            if ep in old:
-                w.writerow(old[ep])
-            else:
-                with np.errstate(all="ignore"):
-                    w.writerow(self._eval_row(ep, self.returns[:, ep - every : ep].mean(axis=1), None))
-        atomic_write_bytes(path, buf.getvalue().encode())
-
-    def _tensorboard(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
-        if not self.cfg.tensorboard:
-            return
-        if self._writer is None:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self._writer = SummaryWriter(str(self.out / TENSORBOARD), purge_step=ep)
-        w = self._writer
-        w.add_scalar("train/return", float(np.nanmean(per_run)), ep)
-        for r, v in enumerate(per_run):
-            w.add_scalar(f"train/return_run{r}", float(v), ep)
-        if greedy is not None:
-            w.add_scalar("eval/greedy_return", float(greedy.mean()), ep)
-        for key, value in self.buffer.stats().items():
-            w.add_scalar(f"replay/{key}", value, ep)
-        for key, values in self._stats.items():
-            arr = np.stack(values)  # [updates, R, ...]
-            with np.errstate(all="ignore"):
-                w.add_scalar(f"train/{key}", float(np.nanmean(arr)), ep)
-                if key == "sigma" and arr.ndim == 3:
-                    for r in range(arr.shape[1]):
-                        for i in range(arr.shape[2]):  # one σ per agent, or one per run (share_params)
-                            tag = f"agent{i}" if arr.shape[2] == self.spec.n_agents else "shared"
-                            w.add_scalar(f"apsn/sigma_run{r}_{tag}", float(arr[-1, r, i]), ep)
-        w.flush()
+        return greedy_returns(self.cfg, self.learner, episodes, ep_idx, make_env)
 
     def _finish(self) -> None:
         status = DONE if not self.failed else DONE_WITH_FAILED_RUNS
@@ -616,47 +536,8 @@ class Trainer:
         self.write_summary()  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
 
     def write_summary(self) -> Path:
-        """A short human-readable summary of the run (summary.md)."""
-        cfg = self.cfg
-        curve = self.returns[:, : self.state.episode]
-        lines = [
-            f"# {cfg.preset} on {cfg.scenario}: {cfg.runs} run(s) x {self.state.episode} episodes",
-            "",
-            f"Team return per episode (sum over the {cfg.episode_length} steps of the team reward).",
-            "",
-        ]
-        every = cfg.eval_every
-        P = curve.shape[1] // every
-        if P:
-            pts = curve[:, : P * every].reshape(cfg.runs, P, every).mean(axis=2)
-            lines.append(f"- first evaluation point (episodes 1-{every}): {np.nanmean(pts[:, 0]):.2f}")
-            lines.append(
-                f"- last evaluation point: {np.nanmean(pts[:, -1]):.2f} (per run: "
-                + ", ".join(f"{v:.2f}" for v in pts[:, -1])
-                + ")"
-            )
-        cps = cfg.resolved_change_points
-        if cps:
-            edges = [0, *cps, self.state.episode]
-            for k, (a, b) in enumerate(zip(edges, edges[1:])):
-                w = min(b - a, max(every, (b - a) // 4))
-                seg = curve[:, max(a, b - w) : b]
-                if seg.size:
-                    lines.append(
-                        f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: {np.nanmean(seg):.2f}"
-                    )
-        spent = sum(self.timer.values())
-        if spent > 0:
-            lines.append(
-                "- wall clock of this session's loop: "
-                + ", ".join(f"{k} {v:.1f} s ({100 * v / spent:.0f}%)" for k, v in self.timer.items())
-            )
-        if self.failed:
-            lines += ["", "Stopped runs:"] + [f"- run {r}: {m}" for r, m in sorted(self.failed.items())]
-        lines += [
-            "",
-            "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt",
-        ]
+        """A short human-readable summary of the run (summary.md; numbers from macph.metrics)."""
         path = self.out / SUMMARY
-        atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+        text = summary_text(self.cfg, self.returns[:, : self.state.episode], self.timer, self.failed)
+        atomic_write_bytes(path, text.encode())
         return path
