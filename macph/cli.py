@@ -37,8 +37,8 @@ def _one_line(msg: object) -> str:
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
+    from macph.rundir import RunDirError
     from macph.training.checkpoint import CheckpointError
-    from macph.training.loop import RunDirError
 
     return (*USER_ERRORS, CheckpointError, RunDirError, OSError)
 

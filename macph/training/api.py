@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 
 from macph.configs import ConfigError
-from macph.rundir import CONFIG, DONE
+from macph.rundir import CONFIG, DONE, RunDirError
 from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
-from macph.training.loop import RunDirError, Trainer, make_env
+from macph.training.loop import Trainer, make_env
 
 
 def resolve_train_config(

@@ -16,11 +16,8 @@ Run directory (the run's record)::
 
 from __future__ import annotations
 
-import io
-import json
 import math
 import pickle
-import platform
 import signal
 import sys
 import time
@@ -32,44 +29,30 @@ from typing import Any
 import numpy as np
 import torch
 
-import macph
 from macph.buffers import make_buffer
-from macph.configs import ConfigError, from_dict, to_dict
+from macph.configs import to_dict
 from macph.envs import make_vec_env
 from macph.envs.schedule import Schedule, paper_schedule
-from macph.learner import Learner, LearnerConfig
+from macph.learner import Learner
 from macph.provenance import environment
 from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
-    CHECKPOINT,
-    CHECKPOINT_PREV,
-    CONFIG,
     DONE,
     DONE_WITH_FAILED_RUNS,
-    EVALS,
     FAILED,
     INTERRUPTED,
-    META,
     PAUSED,
-    RETURNS,
     RUNNING,
     SUMMARY,
-    RunDirError,
-    acquire_lock,
-    has_checkpoint,
 )
-from macph.training.checkpoint import CheckpointError, atomic_write_bytes, load_checkpoint, save_checkpoint
+from macph.training.checkpoint import atomic_write_bytes
 from macph.training.config import (
     TrainConfig,
-    config_digest,
-    dump_config,
-    legacy_readings,
-    load_config,
     replace,
-    training_identity,
 )
 from macph.training.evaluation import greedy_returns
 from macph.training.logger import RunLogger
 from macph.training.memory import check_memory
+from macph.training.run_dir import SEED_DERIVATION, RunDirectory  # noqa: F401 - SEED_DERIVATION: re-exported
 from macph.training.summary import summary_text
 
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
@@ -86,15 +69,6 @@ class LoopState:
     """Env steps completed per run."""
     updates: int = 0
     """Updates done (each trains every agent of every run once)."""
-
-
-SEED_DERIVATION = (
-    "all randomness derives from base_seed: world w (= run r, or r*E+e with E worlds per run) draws from a "
-    "counter-based stream keyed on (base_seed, w); run r's initial networks from a generator keyed on "
-    "(base_seed, r); exploration, target-smoothing and replay-sampling noise from generators seeded by "
-    "base_seed and drawn with the run axis, so a run's stream also depends on the number of runs"
-)
-"""How each run's random streams follow from the base seed (recorded in meta.json)."""
 
 
 def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None):
@@ -118,29 +92,6 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     )
 
 
-def _check_out_path(out: Path) -> None:
-    """The run directory must be (or become) a directory: not a file, not under a file."""
-    if out.exists() and not out.is_dir():
-        raise RunDirError(f"--out {out} is a file, not a directory")
-    for parent in out.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise RunDirError(f"--out {out} lies under {parent}, which is a file")
-            break
-
-
-def _differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, Any, Any]]:
-    """Dotted keys where two nested dicts differ, with both values."""
-    out = []
-    for k in sorted(set(a) | set(b)):
-        x, y = a.get(k), b.get(k)
-        if isinstance(x, dict) and isinstance(y, dict):
-            out += _differences(x, y, f"{prefix}{k}.")
-        elif x != y:
-            out.append((f"{prefix}{k}", x, y))
-    return out
-
-
 class Trainer:
     """Trains ``cfg.runs`` runs of ``cfg.preset`` and keeps the run directory up to date."""
 
@@ -157,8 +108,6 @@ class Trainer:
         readonly: bool = False,
     ) -> None:
         self.out = Path(out_dir)
-        self._lock = None
-        self._want_lock = lock and not readonly
         self.readonly = readonly
         """Restore only (eval, render): never write to the run directory."""
         self.progress = progress
@@ -167,9 +116,9 @@ class Trainer:
             cfg = replace(cfg, change_points=cfg.resolved_change_points)
         self.cfg = cfg
         check_memory(cfg)  # refuse what cannot fit before anything is created
-        _check_out_path(self.out)
         torch.set_num_threads(cfg.threads)
-        resume = self._prepare_dir(resume, overwrite)
+        self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
+        resume = self.dir.claim(resume, overwrite)
         self.env = make_env(cfg)
         self.spec = self.env.spec
         self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
@@ -195,125 +144,36 @@ class Trainer:
         else:
             self._write_meta(RUNNING)
 
-    # ------------------------------------------------------------------ run directory
-    def _acquire_lock(self):  # noqa: ANN202 - an open file object
-        return acquire_lock(self.out)
-
+    # ------------------------------------------------------------------ run directory and checkpoints
     def release(self) -> None:
         """Give up the run directory's lock (also happens when the process ends)."""
-        if self._lock is not None:
-            self._lock.close()
-            self._lock = None
-
-    def _has_checkpoint(self) -> bool:
-        return has_checkpoint(self.out)
-
-    def _prepare_dir(self, resume: bool, overwrite: bool) -> bool:
-        """Claim the run directory; returns whether there is a checkpoint to restore.
-
-        A directory that holds a run's config but no checkpoint yet (refused, failed or killed before
-        its first checkpoint) has nothing to lose: training it again, or resuming it, starts it from
-        scratch with a note instead of refusing."""
-        cfg_path = self.out / CONFIG
-        if resume and self._has_checkpoint():
-            if self._want_lock:
-                self._lock = self._acquire_lock()
-                self._clean_stale_tmp()
-            return True
-        if resume and not cfg_path.exists():
-            raise RunDirError(f"--resume: {self.out} holds no run to resume (no config.yaml)")
-        if self.readonly:
-            raise RunDirError(f"{self.out} holds no checkpoint yet")
-        if resume:
-            self.log(f"note: {self.out} has no checkpoint yet (stopped before its first one); starting it from scratch")
-        elif cfg_path.exists() and not overwrite:
-            try:
-                existing = load_config(cfg_path)
-            except ConfigError:
-                existing = None
-            if existing is None or training_identity(existing) != training_identity(self.cfg):
-                raise RunDirError(
-                    f"{self.out} already holds a different run; pass --overwrite to replace it "
-                    f"or --resume to continue it"
-                )
-            if self._has_checkpoint():
-                raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
-            self.log(f"note: {self.out} holds this run without a checkpoint yet; starting it from scratch")
-        try:
-            self.out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise RunDirError(f"cannot create the run directory {self.out}: {exc.strerror}") from None
-        if self._want_lock:
-            self._lock = self._acquire_lock()
-            self._clean_stale_tmp()
-        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, EVALS, META):
-            (self.out / name).unlink(missing_ok=True)
-        atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
-        return False
-
-    def _clean_stale_tmp(self) -> None:
-        """Remove temporary files a killed writer left (``.<name>.tmp<PID>``); we hold the lock, so none is live."""
-        for tmp in self.out.glob(".*.tmp*"):
-            if tmp.is_file():
-                tmp.unlink(missing_ok=True)
+        self.dir.release()
 
     def _write_meta(self, status: str) -> None:
-        meta = {
-            "status": status,
-            "episode": self.state.episode,
-            "steps": self.state.steps,
-            "updates": self.state.updates,
-            "base_seed": self.cfg.seed,
-            "seed_derivation": SEED_DERIVATION,
-            "failed_runs": {str(k): v for k, v in self.failed.items()},
-            "spec": {
-                "n_agents": self.spec.n_agents,
-                "obs_dim": self.spec.obs_dim,
-                "act_heads": list(self.spec.act_heads),
-                "episode_length": self.spec.episode_length,
-            },
-            "versions": {
-                "macph": macph.__version__,
-                "torch": torch.__version__,
-                "numpy": np.__version__,
-                "python": platform.python_version(),
-            },
-            "config_digest": config_digest(self.cfg),
-            "environment": self._environment,
-            "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        }
-        atomic_write_bytes(self.out / META, json.dumps(meta, indent=2).encode())
+        self.dir.write_meta(status, vars(self.state).copy(), self.failed, self.spec, self._environment)
 
     def _write_returns(self) -> None:
-        buf = io.BytesIO()
-        np.save(buf, self.returns[:, : self.state.episode])
-        atomic_write_bytes(self.out / RETURNS, buf.getvalue())
+        self.dir.write_returns(self.returns[:, : self.state.episode])
 
-    # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> None:
         """Write the whole training state atomically, then the records that mirror it."""
-        state = {
-            "config": to_dict(self.cfg),
-            "loop": vars(self.state).copy(),
-            "learner": self.learner.state_dict(),
-            "env": pickle.dumps(self.env),
-            "buffer": self.buffer.state_dict() if self.cfg.save_buffers else None,
-            "returns": self.returns[:, : self.state.episode].copy(),
-            "failed": dict(self.failed),
-            "stats": self._stats,
-        }
-        save_checkpoint(self.out / CHECKPOINT, state)
+        self.dir.save(
+            {
+                "config": to_dict(self.cfg),
+                "loop": vars(self.state).copy(),
+                "learner": self.learner.state_dict(),
+                "env": pickle.dumps(self.env),
+                "buffer": self.buffer.state_dict() if self.cfg.save_buffers else None,
+                "returns": self.returns[:, : self.state.episode].copy(),
+                "failed": dict(self.failed),
+                "stats": self._stats,
+            }
+        )
         self._write_returns()
         self._write_meta(RUNNING)
 
     def _restore(self) -> None:
-        try:
-            state, used = load_checkpoint(self.out / CHECKPOINT)
-        except CheckpointError as exc:
-            raise RunDirError(str(exc)) from None
-        if used.name != CHECKPOINT:
-            self.log(f"warning: latest checkpoint unusable; using the previous one ({used.name})")
-        self._check_identity(state.get("config"), used)
+        state = self.dir.load()
         self.state = LoopState(**state["loop"])
         self.learner.load_state_dict(state["learner"])
         self.env = pickle.loads(state["env"])
@@ -333,28 +193,6 @@ class Trainer:
         # the evaluation log after the checkpoint is rebuilt from the restored returns (a training only)
         if not self.readonly:
             self.logger.rewrite(self.returns, self.state.episode)
-
-    def _check_identity(self, saved: dict | None, used: Path) -> None:
-        """The checkpoint must hold the run the directory records (``episodes`` may have been extended)."""
-        if saved is None:
-            return
-        try:
-            data = dict(saved)
-            legacy_readings(data)
-            if isinstance(data.get("learner"), dict):
-                data["learner"] = from_dict(LearnerConfig, data["learner"], "learner")
-            ckpt = from_dict(TrainConfig, data)
-        except ConfigError as exc:
-            raise RunDirError(f"{used} holds a config this version cannot read: {exc}") from None
-        a, b = training_identity(ckpt), training_identity(self.cfg)
-        a.pop("episodes", None)
-        b.pop("episodes", None)
-        if a != b:
-            diff = ", ".join(f"{k}: checkpoint {x!r}, config.yaml {y!r}" for k, x, y in _differences(a, b))
-            raise RunDirError(
-                f"{used} is not the run that {self.out / 'config.yaml'} records ({diff}); "
-                f"restore the matching config.yaml or train into another directory"
-            )
 
     # ------------------------------------------------------------------ training
     def _request_stop(self, signum, frame) -> None:  # noqa: ARG002 - signal handler signature
@@ -498,11 +336,7 @@ class Trainer:
             self.log(f"error: run {r} stopped: {msg}; {where}; {others}")
 
     def _keep_last_good(self, run: int) -> Path | None:
-        src = self.out / CHECKPOINT
-        kept = None
-        if src.exists():
-            kept = self.out / f"checkpoint.run{run}-last-good.pt"
-            atomic_write_bytes(kept, src.read_bytes())
+        kept = self.dir.keep_copy_of_checkpoint(f"checkpoint.run{run}-last-good.pt")
         if len(self.failed) == self.cfg.runs:
             self._stop = True
         return kept

@@ -8,10 +8,11 @@ import pytest
 import torch
 
 from macph.experiments.records import load_record
+from macph.rundir import RunDirError
 from macph.training import run_training
 from macph.training.api import load_trainer
 from macph.training.config import build_config
-from macph.training.loop import RunDirError, Trainer
+from macph.training.loop import Trainer
 
 
 def _train(tmp_path, name, tiny, preset="macph", scenario="navigation-ns", **over):

@@ -1,0 +1,218 @@
+"""A run directory as a training uses it: claimed (checks and lock), its records and checkpoints.
+
+The format itself (file names, status values, atomic writes, the lock) is :mod:`macph.rundir`'s; this
+module adds what needs the training's config: whether a directory may be (re)used for a config, the
+``meta.json`` record, and checkpoints whose embedded config must be the run the directory records.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import macph
+from macph.configs import ConfigError, from_dict
+from macph.learner import LearnerConfig
+from macph.rundir import (
+    CHECKPOINT,
+    CHECKPOINT_PREV,
+    CONFIG,
+    EVALS,
+    META,
+    RETURNS,
+    RunDirError,
+    acquire_lock,
+    atomic_write_bytes,
+    has_checkpoint,
+)
+from macph.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from macph.training.config import (
+    TrainConfig,
+    config_digest,
+    dump_config,
+    legacy_readings,
+    load_config,
+    training_identity,
+)
+
+__all__ = ["RunDirectory", "SEED_DERIVATION"]
+
+SEED_DERIVATION = (
+    "all randomness derives from base_seed: world w (= run r, or r*E+e with E worlds per run) draws from a "
+    "counter-based stream keyed on (base_seed, w); run r's initial networks from a generator keyed on "
+    "(base_seed, r); exploration, target-smoothing and replay-sampling noise from generators seeded by "
+    "base_seed and drawn with the run axis, so a run's stream also depends on the number of runs"
+)
+"""How each run's random streams follow from the base seed (recorded in meta.json)."""
+
+
+def _check_out_path(out: Path) -> None:
+    """The run directory must be (or become) a directory: not a file, not under a file."""
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"--out {out} is a file, not a directory")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RunDirError(f"--out {out} lies under {parent}, which is a file")
+            break
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """Dotted keys where two nested dicts differ, with both values."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        x, y = a.get(k), b.get(k)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += _differences(x, y, f"{prefix}{k}.")
+        elif x != y:
+            out.append((f"{prefix}{k}", x, y))
+    return out
+
+
+class RunDirectory:
+    """The run directory ``out`` of a training of ``cfg`` (``readonly``: restore only, never write)."""
+
+    def __init__(self, out: Path, cfg: TrainConfig, log: Callable[[str], None], lock: bool, readonly: bool) -> None:
+        self.out, self.cfg, self.log, self.readonly = Path(out), cfg, log, readonly
+        self._want_lock = lock and not readonly
+        self._lock = None
+
+    def claim(self, resume: bool, overwrite: bool) -> bool:
+        """Check and claim the directory; returns whether there is a checkpoint to restore.
+
+        A directory that holds a run's config but no checkpoint yet (refused, failed or killed before its
+        first checkpoint) has nothing to lose: training it again, or resuming it, starts it from scratch
+        with a note instead of refusing."""
+        _check_out_path(self.out)
+        cfg_path = self.out / CONFIG
+        if resume and has_checkpoint(self.out):
+            self._take_lock()
+            return True
+        if resume and not cfg_path.exists():
+            raise RunDirError(f"--resume: {self.out} holds no run to resume (no config.yaml)")
+        if self.readonly:
+            raise RunDirError(f"{self.out} holds no checkpoint yet")
+        if resume:
+            self.log(f"note: {self.out} has no checkpoint yet (stopped before its first one); starting it from scratch")
+        elif cfg_path.exists() and not overwrite:
+            try:
+                existing = load_config(cfg_path)
+            except ConfigError:
+                existing = None
+            if existing is None or training_identity(existing) != training_identity(self.cfg):
+                raise RunDirError(
+                    f"{self.out} already holds a different run; pass --overwrite to replace it "
+                    f"or --resume to continue it"
+                )
+            if has_checkpoint(self.out):
+                raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
+            self.log(f"note: {self.out} holds this run without a checkpoint yet; starting it from scratch")
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunDirError(f"cannot create the run directory {self.out}: {exc.strerror}") from None
+        self._take_lock()
+        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, EVALS, META):
+            (self.out / name).unlink(missing_ok=True)
+        atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
+        return False
+
+    def _take_lock(self) -> None:
+        if not self._want_lock:
+            return
+        self._lock = acquire_lock(self.out)
+        # temporary files a killed writer left (.<name>.tmp<PID>): with the lock held, none is live
+        for tmp in self.out.glob(".*.tmp*"):
+            if tmp.is_file():
+                tmp.unlink(missing_ok=True)
+
+    def release(self) -> None:
+        """Give up the lock (also happens when the process ends)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    # ------------------------------------------------------------------ records
+    def write_meta(self, status: str, loop: dict, failed: dict[int, str], spec: Any, env_record: dict) -> None:
+        meta = {
+            "status": status,
+            **loop,
+            "base_seed": self.cfg.seed,
+            "seed_derivation": SEED_DERIVATION,
+            "failed_runs": {str(k): v for k, v in failed.items()},
+            "spec": {
+                "n_agents": spec.n_agents,
+                "obs_dim": spec.obs_dim,
+                "act_heads": list(spec.act_heads),
+                "episode_length": spec.episode_length,
+            },
+            "versions": {
+                "macph": macph.__version__,
+                "torch": torch.__version__,
+                "numpy": np.__version__,
+                "python": platform.python_version(),
+            },
+            "config_digest": config_digest(self.cfg),
+            "environment": env_record,
+            "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+        atomic_write_bytes(self.out / META, json.dumps(meta, indent=2).encode())
+
+    def write_returns(self, returns: np.ndarray) -> None:
+        buf = io.BytesIO()
+        np.save(buf, returns)
+        atomic_write_bytes(self.out / RETURNS, buf.getvalue())
+
+    def keep_copy_of_checkpoint(self, name: str) -> Path | None:
+        """Copy the latest checkpoint to ``name`` (a stopped run's last good state); None if there is none."""
+        src = self.out / CHECKPOINT
+        if not src.exists():
+            return None
+        dst = self.out / name
+        atomic_write_bytes(dst, src.read_bytes())
+        return dst
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, state: dict) -> None:
+        save_checkpoint(self.out / CHECKPOINT, state)
+
+    def load(self) -> dict:
+        """The latest usable checkpoint (``.prev`` with a warning), refused unless it is this run."""
+        try:
+            state, used = load_checkpoint(self.out / CHECKPOINT)
+        except CheckpointError as exc:
+            raise RunDirError(str(exc)) from None
+        if used.name != CHECKPOINT:
+            self.log(f"warning: latest checkpoint unusable; using the previous one ({used.name})")
+        self._check_identity(state.get("config"), used)
+        return state
+
+    def _check_identity(self, saved: dict | None, used: Path) -> None:
+        """The checkpoint must hold the run the directory records (``episodes`` may have been extended)."""
+        if saved is None:
+            return
+        try:
+            data = dict(saved)
+            legacy_readings(data)
+            if isinstance(data.get("learner"), dict):
+                data["learner"] = from_dict(LearnerConfig, data["learner"], "learner")
+            ckpt = from_dict(TrainConfig, data)
+        except ConfigError as exc:
+            raise RunDirError(f"{used} holds a config this version cannot read: {exc}") from None
+        a, b = training_identity(ckpt), training_identity(self.cfg)
+        a.pop("episodes", None)
+        b.pop("episodes", None)
+        if a != b:
+            diff = ", ".join(f"{k}: checkpoint {x!r}, config.yaml {y!r}" for k, x, y in _differences(a, b))
+            raise RunDirError(
+                f"{used} is not the run that {self.out / CONFIG} records ({diff}); "
+                f"restore the matching config.yaml or train into another directory"
+            )
