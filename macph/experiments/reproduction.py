@@ -130,7 +130,7 @@ def _assess(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, 
                     k,
                     f"{c.a.value:.2f} {_ci(c.a)}",
                     f"{c.b.value:.2f} {_ci(c.b)}",
-                    f"{c.difference.value:+.2f} {_ci(c.difference)}",
+                    f"{c.difference.value:+.2f} {_ci(c.difference)} (Welch p {c.p_value:.2g})",
                     c.verdict,
                 )
             )
