@@ -90,6 +90,49 @@ READING_KEYS: dict[str, tuple[Any, Any, str]] = {
 row, labelled with the differences, and gets no paper number beside it."""
 
 
+SWITCH_KEYS = (
+    "critic",
+    "twin_critics",
+    "policy_delay",
+    "target_noise",
+    "target_noise_clip",
+    "replay.kind",
+    "exploration",
+    "critic_loss",
+)
+"""The learner switches that tell the algorithms apart (the presets set nothing else)."""
+
+
+def _preset_switches(name: str) -> dict[str, Any]:
+    from macph.configs import to_dict
+    from macph.learner import make_preset
+
+    flat: dict[str, Any] = {}
+    data = to_dict(make_preset(name))
+    for key in SWITCH_KEYS:
+        node: Any = data
+        for part in key.split("."):
+            node = node[part]
+        flat[key] = node
+    return flat
+
+
+def trained_as(rec: RunRecord) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    """What a run trained, by its switches: ``(preset, ())`` for the preset whose switches it has (its own
+    label first), else ``(label, differences from the label's switches)`` — a custom configuration."""
+    from macph.learner import PRESETS
+
+    label = rec.preset
+    if label not in PRESETS:
+        return label, ()
+    mine = {k: rec.get(f"learner.{k}", v) for k, v in _preset_switches(label).items()}
+    for name in (label, *PRESETS):
+        if mine == _preset_switches(name):
+            return name, ()
+    ref = _preset_switches(label)
+    return label, tuple((k, mine[k]) for k in SWITCH_KEYS if mine[k] != ref[k])
+
+
 def record_readings(rec: RunRecord) -> tuple[tuple[str, Any], ...]:
     """``(short key, value)`` for every reading in which ``rec`` differs from the design's."""
     kind = rec.get("learner.replay.kind")
@@ -137,10 +180,14 @@ class Group:
     """``learner.share_params``: one network per run for all agents (not one of the paper's algorithms)."""
     readings: tuple[tuple[str, Any], ...] = ()
     """Readings in which the runs differ from the design's (:func:`record_readings`)."""
+    custom: tuple[tuple[str, Any], ...] = ()
+    """Switches in which the runs differ from their preset label's, when they equal no preset (:func:`trained_as`)."""
 
     @property
     def algorithm(self) -> str:
         name = paper.paper_name(self.preset)
+        if self.custom:
+            name = "custom: " + name + " + " + ", ".join(f"{k}={v}" for k, v in self.custom)
         if self.readings:
             name += " [" + ", ".join(f"{k}={v}" for k, v in self.readings) + "]"
         return f"{name} (shared)" if self.shared else name
@@ -195,9 +242,10 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
         sweep = tuple((k, rec.get(k)) for k in SWEEP_KEYS if rec.get(k) is not None)
         exp = target if target is not None else rec.config.get("experiment")
         shared = bool(rec.get(SHARED_KEY))
+        preset, custom = trained_as(rec)
         key = (
             rec.scenario,
-            rec.preset,
+            preset,
             sweep,
             rec.change_points,
             rec.eval_every,
@@ -205,10 +253,11 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
             exp,
             shared,
             record_readings(rec),
+            custom,
         )
         buckets.setdefault(key, []).append(rec)
     groups = []
-    for (scenario, preset, sweep, cps, every, fine, exp, shared, readings), recs in buckets.items():
+    for (scenario, preset, sweep, cps, every, fine, exp, shared, readings, custom), recs in buckets.items():
         n = min(r.episodes_done for r in recs)
         groups.append(
             Group(
@@ -225,6 +274,7 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
                 records=tuple(recs),
                 shared=shared,
                 readings=readings,
+                custom=custom,
             )
         )
     return groups
@@ -281,7 +331,7 @@ def _row_label(g: Group, siblings: Sequence[Group]) -> str:
 def _paper_ref(table: Any, g: Group, siblings: Sequence[Group]) -> Any:
     """The paper's row for ``g``: when the preset has one group here, or this group sits at the
     paper's chosen |T|, σ_0, σ_des (so a sweep's other points get no paper number beside them)."""
-    if table is None or g.shared or g.readings:
+    if table is None or g.shared or g.readings or g.custom:
         return None
     alone = sum(1 for s in siblings if s.preset == g.preset and not s.shared and not s.readings) == 1
     return table.row(g.preset) if alone or g.at_paper_defaults(SWEEP_KEYS) else None

@@ -31,6 +31,16 @@ def _learner(recent: int = 128, sigma0: float = 0.2, sigma_des: float = 0.1) -> 
     }
 
 
+def _preset_learner(preset: str) -> dict[str, Any]:
+    """The learner record a run of ``preset`` writes (its switches; MACPH with the fixtures' sweep values)."""
+    if preset == "macph":
+        return _learner()
+    from macph.configs import to_dict
+    from macph.learner import PRESETS, make_preset
+
+    return to_dict(make_preset(preset)) if preset in PRESETS else {}
+
+
 def _config(preset: str, scenario: str, runs: int, episodes: int, **extra: Any) -> dict[str, Any]:
     cfg: dict[str, Any] = {
         "preset": preset,
@@ -42,7 +52,7 @@ def _config(preset: str, scenario: str, runs: int, episodes: int, **extra: Any) 
         "fine_every": 2,
         "window": 5,
         "seeds": list(range(runs)),
-        "learner": _learner(),
+        "learner": _preset_learner(preset),
     }
     cfg.update(extra)
     return cfg
@@ -374,3 +384,17 @@ def test_greedy_column_reads_the_final_window_of_evals_csv(tmp_path) -> None:
     (tmp_path / "r" / "evals.csv").write_text("\n".join(rows) + "\n")
     row = standard_rows(group_records([load_record(tmp_path / "r")]), "navigation")[0]
     assert row.greedy == pytest.approx(-7.0)
+
+
+def test_runs_are_grouped_by_what_they_trained(tmp_path) -> None:
+    """--preset maddpg --set learner.critic_loss=huber trained MAH; --preset maddpg with twin critics alone
+    equals no preset: a custom row, with no paper number."""
+    rng = np.random.default_rng(1)
+    plain = _config("maddpg", "navigation", 2, 40, learner={})
+    as_mah = _config("maddpg", "navigation", 2, 40, learner={"critic_loss": "huber"})
+    custom = _config("maddpg", "navigation", 2, 40, learner={"twin_critics": True})
+    for name, cfg in (("plain", plain), ("mah", as_mah), ("custom", custom)):
+        write_record(tmp_path / name, cfg, rng.normal(size=(2, 40)))
+    groups = group_records([load_record(tmp_path / n) for n in ("plain", "mah", "custom")])
+    labels = sorted(g.algorithm for g in groups)
+    assert labels == ["MADDPG", "MAH", "custom: MADDPG + twin_critics=True"]
