@@ -304,6 +304,9 @@ def reproduce(
         False, "--ray", help="Dispatch configurations as Ray tasks (needs `pip install macph[ray]`)."
     ),
     progress: bool = typer.Option(True, help="Show progress bars."),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="With --ray: an existing cluster (ray://host:10001 or auto); default: a local one."
+    ),
     only: str = typer.Option(
         "",
         help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call.",
@@ -313,8 +316,18 @@ def reproduce(
         from macph.experiments.runner import reproduce as run_reproduce
 
         wanted = [w.strip() for w in only.split(",") if w.strip()] or None
+        if ray_address is not None and not ray:
+            raise ValueError("--ray-address needs --ray")
         files = run_reproduce(
-            target, scale=scale, out=out, runs=runs, jobs=jobs, use_ray=ray, progress=progress, only=wanted
+            target,
+            scale=scale,
+            out=out,
+            runs=runs,
+            jobs=jobs,
+            use_ray=ray,
+            progress=progress,
+            only=wanted,
+            ray_address=ray_address,
         )
     except _user_errors() as exc:
         _fail(exc)

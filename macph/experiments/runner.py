@@ -121,16 +121,29 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     return str(run_dir), st
 
 
-def run_jobs(specs: list[JobSpec], jobs: int = 1, use_ray: bool = False) -> list[tuple[str, str]]:
-    """Run every spec: here, in a process pool, or as Ray tasks."""
+RAY_RETRIES = 2
+"""A Ray task whose worker dies is retried this often; the retry resumes the job from its last checkpoint."""
+
+
+def run_jobs(
+    specs: list[JobSpec], jobs: int = 1, use_ray: bool = False, ray_address: str | None = None
+) -> list[tuple[str, str]]:
+    """Run every spec: here, in a process pool, or as Ray tasks (one CPU each).
+
+    With Ray, ``ray_address`` names an existing cluster (``ray://host:10001`` or ``auto``); None starts a
+    local one unless this process is already connected. Each task writes its run directory at the path
+    the spec names, on the node that runs it: on a cluster of several machines, ``--out`` must be a file
+    system every node shares. A task whose worker dies is retried (:data:`RAY_RETRIES`) and resumes from
+    its last checkpoint; a task that raises fails the call, and rerunning the same command skips the jobs
+    that finished and resumes the others."""
     if use_ray:
         try:
             import ray
         except ImportError:
             raise ValueError("--ray needs Ray: pip install 'macph[ray]'") from None
         if not ray.is_initialized():
-            ray.init()
-        remote = ray.remote(num_cpus=1)(run_job)
+            ray.init(address=ray_address, log_to_driver=False)
+        remote = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(run_job)
         return ray.get([remote.remote(s, 1) for s in specs])
     if jobs <= 1:
         return [run_job(s) for s in specs]
@@ -150,6 +163,7 @@ def reproduce(
     use_ray: bool = False,
     progress: bool = True,
     only: Iterable[str] | None = None,
+    ray_address: str | None = None,
 ) -> list[Path]:
     """Run a paper target (or ``all``) and write its report; returns the report files.
 
@@ -181,7 +195,7 @@ def reproduce(
             specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:
                 continue
-        results = run_jobs(specs, jobs=jobs, use_ray=use_ray)
+        results = run_jobs(specs, jobs=jobs, use_ray=use_ray, ray_address=ray_address)
         proto_dir = Path(out) / name
         # the report covers every finished job of the protocol, also those an earlier --only call trained
         every = job_specs(protocol, Path(out), scale, runs, False)

@@ -1,8 +1,6 @@
-"""The cluster path: the same jobs dispatched as Ray tasks (skipped when Ray is not installed)."""
+"""The cluster path: the same jobs dispatched as Ray tasks on a real local Ray cluster (Ray is a locked test dependency)."""
 
-import pytest
-
-ray = pytest.importorskip("ray")
+import ray
 
 from macph.experiments.protocols import PROTOCOLS  # noqa: E402
 from macph.experiments.records import load_record  # noqa: E402
@@ -19,3 +17,12 @@ def test_jobs_run_as_ray_tasks(tmp_path):
             assert load_record(d).returns.shape == (1, 60)
     finally:
         ray.shutdown()
+
+
+def test_ray_address_needs_ray(tmp_path):
+    from typer.testing import CliRunner
+
+    from macph.cli import app
+
+    res = CliRunner().invoke(app, ["reproduce", "table3", "--ray-address", "auto", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "--ray-address needs --ray" in res.output
