@@ -24,6 +24,7 @@ test: lint $(BIN)/macph
 lint: $(BIN)/macph
 	$(BIN)/ruff check macph tests bench
 	$(BIN)/ruff format --check macph tests bench
+	$(BIN)/mypy
 
 test-slow: $(BIN)/macph
 	$(BIN)/python -m pytest -m slow

@@ -736,7 +736,7 @@ def make_buffer(
 
     ``groups``: sampling groups per run (``LearnerConfig.agent_groups``; default ``n_agents``).
     """
-    common = dict(
+    common: dict[str, Any] = dict(
         num_runs=num_runs,
         n_agents=n_agents,
         obs_dim=obs_dim,
@@ -747,7 +747,7 @@ def make_buffer(
     )
     if cfg.kind == "uniform":
         return UniformReplay(**common)
-    per = dict(
+    per: dict[str, Any] = dict(
         alpha=cfg.alpha,
         eps=cfg.eps,
         weight_norm=cfg.weight_norm,

@@ -302,7 +302,7 @@ class Learner:
 
         # Adam is elementwise, so one optimiser over the stacked tensors keeps every group's moments
         # separate. The fused CPU kernel is ~2.5x faster than foreach on these tensors.
-        adam = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+        adam: dict[str, Any] = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
         try:
             self.opt_actor = torch.optim.Adam(self.actor, fused=True, **adam)
             self.opt_critic = torch.optim.Adam(self.critic, fused=True, **adam)

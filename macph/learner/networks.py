@@ -159,14 +159,15 @@ def _mlp_forward(parts: Sequence[Tensor], params: Sequence[Tensor], activation: 
         if n > 1:
             h = act(h)
     else:
-        h, off = None, 0
+        acc: Tensor | None = None
+        off = 0
         for part in parts:  # at most two parts (observations, actions)
             w = W0[:, off : off + part.shape[-1]]
-            h = torch.bmm(part, w) if h is None else h.baddbmm_(part, w)
+            acc = torch.bmm(part, w) if acc is None else acc.baddbmm_(part, w)
             off += part.shape[-1]
-        if off != W0.shape[1]:
+        if acc is None or off != W0.shape[1]:
             raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
-        h = _bias_act(h, b0, activation) if n > 1 else h.add_(b0)
+        h = _bias_act(acc, b0, activation) if n > 1 else acc.add_(b0)
     for l in range(1, n):  # a loop over layers, not over groups
         W, b = params[2 * l], params[2 * l + 1]
         last = l == n - 1
@@ -192,14 +193,15 @@ def _mlp_forward_mixed(
     through the ``.to`` calls."""
     n = len(params) // 2
     act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
-    W0, off, h = params[0], 0, None
+    W0, off = params[0], 0
+    acc: Tensor | None = None
     for part in parts:
         p = torch.bmm(part.to(dtype), W0[:, off : off + part.shape[-1]].to(dtype)).float()
-        h = p if h is None else h + p
+        acc = p if acc is None else acc + p
         off += part.shape[-1]
-    if off != W0.shape[1]:
+    if acc is None or off != W0.shape[1]:
         raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
-    h = h + params[1]
+    h = acc + params[1]
     for l in range(1, n):
         h = act(h)
         W, b = params[2 * l], params[2 * l + 1]
