@@ -5,20 +5,9 @@ from typer.testing import CliRunner
 
 from macph.cli import app
 
-runner = CliRunner()
+from ._tiny import TINY
 
-TINY = [
-    "--set=learner.batch_size=32",
-    "--set=learner.replay.capacity=2000",
-    "--set=learner.replay.recent=8",
-    "--set=learner.hidden=16",
-    "--set=learning_starts=64",
-    "--set=update_every=10",
-    "--set=eval_every=5",
-    "--set=checkpoint_every=10",
-    "--set=tensorboard=false",
-    "--no-progress",
-]
+runner = CliRunner()
 
 
 @pytest.fixture(scope="module")

@@ -11,19 +11,9 @@ from typer.testing import CliRunner
 
 from macph.cli import app
 
+from ._tiny import TINY
+
 runner = CliRunner()
-TINY = [
-    "--set=learner.batch_size=32",
-    "--set=learner.replay.capacity=2000",
-    "--set=learner.replay.recent=8",
-    "--set=learner.hidden=16",
-    "--set=learning_starts=64",
-    "--set=update_every=10",
-    "--set=eval_every=5",
-    "--set=checkpoint_every=10",
-    "--set=tensorboard=false",
-    "--no-progress",
-]
 
 
 def _train(out: Path, *extra: str, episodes: int = 20):  # noqa: ANN202
