@@ -98,6 +98,11 @@ def train(
     scenario: str | None = typer.Option(
         None, help="navigation | communication | navigation-ns | communication-ns [default: navigation]"
     ),
+    env: str | None = typer.Option(
+        None,
+        help="Train on your own PettingZoo ParallelEnv instead of a scenario: module:callable returning it "
+        "(e.g. mpe2.simple_tag_v4:parallel_env); its keyword arguments with --set env_kwargs.KEY=VALUE.",
+    ),
     runs: int | None = typer.Option(None, help="Independent runs trained as one batch [default: 1]."),
     episodes: int | None = typer.Option(None, help="Training episodes per run [default: 60000]."),
     seed: int | None = typer.Option(None, help="Base seed [default: 0]."),
@@ -118,6 +123,7 @@ def train(
             for flag, value in (
                 ("--preset", preset),
                 ("--scenario", scenario),
+                ("--env", env),
                 ("--runs", runs),
                 ("--seed", seed),
                 ("--config", config),
@@ -132,6 +138,8 @@ def train(
                 f"--resume continues the run recorded in {resume}; {', '.join(given)} would change it "
                 f"(only --episodes may extend it); train a new run with --out instead"
             )
+    if env is not None and scenario is not None:
+        _fail(f"--env and --scenario exclude each other: train either {env} or the scenario {scenario}")
     try:
         from macph.training import run_training
 
@@ -147,6 +155,7 @@ def train(
             resume=resume,
             overwrite=overwrite,
             progress=progress,
+            env=env,
         )
     except _user_errors() as exc:
         _fail(exc)

@@ -73,6 +73,14 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
             elem = args[0] if args else Any
             items = [_coerce(v, elem, f"{path}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
+    if tp is dict or origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{path} must be a mapping, got {value!r}")
+        key_tp, val_tp = get_args(tp) or (Any, Any)
+        out = {}
+        for k, v in value.items():
+            out[_coerce(k, key_tp, f"{path} key")] = _coerce(v, val_tp, f"{path}.{k}")
+        return out
     if dataclasses.is_dataclass(tp):
         if dataclasses.is_dataclass(value) and isinstance(value, tp):
             return value

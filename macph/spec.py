@@ -17,6 +17,21 @@ class EnvSpec:
     """Sizes of the categorical action heads per agent, e.g. ``(5,)`` to move or ``(5, 10)`` to move and say."""
     episode_length: int = 25
     """Steps per episode (the time limit; MPE never terminates on its own)."""
+    act_mask: tuple[tuple[bool, ...], ...] | None = None
+    """Per agent, per action slot: True = a real action, False = padding (a third-party env whose agents
+    have fewer actions than the largest; the learner gives padded slots probability exactly 0).
+    ``[N][act_dim]``; None = every slot of every agent is real (the built-in scenarios)."""
+
+    def __post_init__(self) -> None:
+        if self.act_mask is not None:
+            rows = self.act_mask
+            if len(rows) != self.n_agents or any(len(r) != self.act_dim for r in rows):
+                raise ValueError(
+                    f"EnvSpec.act_mask must be [n_agents={self.n_agents}][act_dim={self.act_dim}], "
+                    f"got {[len(r) for r in rows]}"
+                )
+            if not all(any(r) for r in rows):
+                raise ValueError("EnvSpec.act_mask: every agent needs at least one real action slot")
 
     @property
     def act_dim(self) -> int:

@@ -161,6 +161,13 @@ class VecEnv:
         rew = self.scenario.reward(self.world, self.convention, self.local_ratio)
         return obs, rew, self.t >= self.episode_length
 
+    @property
+    def last_dones(self) -> np.ndarray:
+        """float32 ``[W, N]`` per-agent terminal flags of the last ``step``: always zeros (MPE has no
+        terminal states and the time limit is not one). The trainer reads this for every env, so that
+        third-party envs (:class:`~macph.envs.external.ExternalVecEnv`) can report terminations."""
+        return np.zeros((self.num_worlds, self.n_agents), dtype=np.float32)  # no state: pickles stay as they were
+
     def original_view(self, team_return: np.ndarray | float) -> np.ndarray | float:
         """The original code's logged "sum over agents" episode reward, ``N * sum_t R_t`` (see :func:`original_view`)."""
         return original_view(team_return, self.n_agents)

@@ -69,6 +69,8 @@ from macph.spec import EnvSpec
 
 __all__ = [
     "Learner",
+    "PAD_LOGIT",
+    "action_mask",
     "make_critic_input",
     "clip_grad_norm_per_group_",
     "CentralCriticInput",
@@ -252,6 +254,30 @@ def clip_grad_norm_per_group_(params: Sequence[Tensor], max_norm: float) -> None
     torch._foreach_mul_(grads, list(scale.unbind(0)))
 
 
+PAD_LOGIT = -1e4
+"""Output bias of a padded action slot (``EnvSpec.act_mask``), whose weights are 0: its softmax (and
+Gumbel-softmax) probability is exactly 0 in float32, so is its gradient, and Adam never moves it."""
+
+
+def action_mask(spec: EnvSpec, num_runs: int, groups: int) -> Tensor | None:
+    """Actor-group layout of ``spec.act_mask``: bool ``[R·L, 1, act_dim]`` (True = real slot), or None
+    when every slot is real. A shared actor (L = 1) needs the same mask for every agent."""
+    if spec.act_mask is None or all(all(row) for row in spec.act_mask):
+        return None
+    rows = torch.tensor(spec.act_mask, dtype=torch.bool)  # [N, ad]
+    if groups == 1 and spec.n_agents > 1:
+        if not bool((rows == rows[0]).all()):
+            raise ValueError(
+                "share_params: the agents' action sizes differ (padded slots "
+                f"{[[k for k, real in enumerate(r) if not real] for r in spec.act_mask]}), so one shared actor "
+                "cannot serve them; train without learner.share_params"
+            )
+        rows = rows[:1]
+    elif groups != spec.n_agents:
+        raise ValueError(f"action_mask: {groups} agent groups for {spec.n_agents} agents")
+    return rows.unsqueeze(1).repeat(num_runs, 1, 1)  # groups (r, l), row-major
+
+
 def _seed_of(seed: int, *key: int) -> int:
     s = np.random.SeedSequence(entropy=seed, spawn_key=key).generate_state(2, dtype=np.uint32)
     return int(s[0]) << 32 | int(s[1])
@@ -294,6 +320,16 @@ class Learner:
         self.critic = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
         self.actor_target = init_mlp(a_sizes, (1, self.R, self.L), gens)
         self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
+        # Padded action slots (a third-party env's agents with fewer actions than the largest): output
+        # weights 0 and bias PAD_LOGIT give them probability exactly 0, and exactly 0 gradient, forever.
+        self._act_mask = action_mask(spec, self.R, self.L)  # bool [R·L, 1, ad] or None
+        if self._act_mask is not None:
+            pad = ~self._act_mask
+            for net in (self.actor, self.actor_target):
+                net[-2].masked_fill_(pad, 0.0)
+                net[-1].masked_fill_(pad, PAD_LOGIT)
+            self._real = self._act_mask.to(torch.float32)  # [R·L, 1, ad]
+            self._real_count = self._real.sum(dim=(1, 2))  # real slots per group [R·L]
         for p in self.actor + self.critic:
             p.requires_grad_(True)
         # Views sharing the actor's storage, without autograd: the optimiser and load_state_dict
@@ -393,13 +429,24 @@ class Learner:
         def target_policy(x: Tensor) -> Tensor:
             logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm, self._mm)
             a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
-            return add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
+            a = add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
+            if self._act_mask is not None and cfg.target_noise > 0:  # padded slots stay exactly 0
+                a = a * self._real  # [G, rows, ad] * [G, 1, ad]
+            return a
 
         q_next = self._critic_forward(
             self.critic_target, self.ci.target_input(batch.next_obs, target_policy), batch.rew.shape[-1]
         )
         y = batch.rew + cfg.gamma * (1.0 - batch.done.to(batch.rew.dtype)) * q_next.amin(dim=0)
         return y, q_next
+
+    def _logit_penalty(self, logits: Tensor) -> Tensor:
+        """``mean(logits²)`` per actor group ``[R·L]`` (the original's actor regulariser), over the real
+        action slots only: a padded slot's constant PAD_LOGIT must neither count nor receive gradient."""
+        if self._act_mask is None:
+            return logits.square().mean(dim=(1, 2))
+        sq = torch.where(self._act_mask, logits, torch.zeros((), dtype=logits.dtype)).square()
+        return sq.sum(dim=(1, 2)) / (self._real_count * logits.shape[1])
 
     @torch.no_grad()
     def _soft_update(self) -> None:
@@ -485,7 +532,7 @@ class Learner:
             a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
             critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads
             q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), B)[0]  # [R, N, B]
-            la = -q_pi.mean(dim=-1) + cfg.actor_reg * logits.square().mean(dim=(1, 2)).reshape(R, L)
+            la = -q_pi.mean(dim=-1) + cfg.actor_reg * self._logit_penalty(logits).reshape(R, L)
             for p in self.actor:
                 p.grad = None
             self._group_sum(la).backward()

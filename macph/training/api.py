@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from macph.configs import ConfigError
+from macph.envs.external import EXTERNAL, env_reference
 from macph.rundir import CONFIG, DONE, RunDirError
 from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
 from macph.training.loop import Trainer, make_env
@@ -22,18 +24,27 @@ def resolve_train_config(
     seed: int | None = None,
     config_file: str | Path | None = None,
     overrides: dict[str, object] | None = None,
+    env: str | Callable[..., Any] | None = None,
 ) -> TrainConfig:
-    """Build the config from (in rising precedence) the preset, a YAML file, flags and ``--set``."""
-    for flag, value in (("--preset", preset), ("--scenario", scenario)):
-        if value is not None and not str(value).strip():
-            raise ConfigError(f"{flag} must name a {flag[2:]}, got an empty string")
+    """Build the config from (in rising precedence) the preset, a YAML file, flags and ``--set``.
+
+    ``env``: a third-party PettingZoo ParallelEnv instead of a scenario, ``module:callable`` or an
+    importable callable (recorded as ``module:qualname``); ``scenario`` is then ``external``."""
+    for flag, value in (("--preset", preset), ("--scenario", scenario), ("--env", env)):
+        if value is not None and isinstance(value, str) and not value.strip():
+            raise ConfigError(f"{flag} must name a{'n' if flag == '--env' else ''} {flag[2:]}, got an empty string")
+    if env is not None and scenario is not None:
+        raise ConfigError(f"--env and --scenario exclude each other (got --scenario {scenario} and --env {env})")
     base = read_yaml(config_file) if config_file else {}
     flags = {k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None}
     merged = dict(flags)
+    if env is not None:
+        merged["env"] = env_reference(env)
     merged.update(overrides or {})
+    named_env = merged.get("env", base.get("env")) is not None
     return build_config(
         preset=preset or base.get("preset") or "macph",
-        scenario=scenario or base.get("scenario") or "navigation",
+        scenario=scenario or base.get("scenario") or (EXTERNAL if named_env else "navigation"),
         base={k: v for k, v in base.items() if k not in ("preset", "scenario")},
         overrides=merged,
     )
@@ -51,9 +62,16 @@ def run_training(
     resume: str | Path | None = None,
     overwrite: bool = False,
     progress: bool = True,
+    env: str | Callable[..., Any] | None = None,
 ) -> tuple[str, Path]:
-    """Train (or resume) a run; returns ``(status, run_dir)``; status is done or interrupted."""
+    """Train (or resume) a run; returns ``(status, run_dir)``; status is done or interrupted.
+
+    ``env``: train on a third-party PettingZoo ParallelEnv, ``"module:callable"`` (e.g.
+    ``"mpe2.simple_spread_v4:parallel_env"``) or an importable callable; its keyword arguments go in
+    ``overrides={"env_kwargs.KEY": VALUE}`` (see :mod:`macph.envs.external`)."""
     if resume is not None:
+        if env is not None:
+            raise ConfigError("--resume rebuilds the env its config.yaml records; do not give --env")
         run_dir = Path(resume)
         cfg_path = run_dir / CONFIG
         if not cfg_path.exists():
@@ -75,8 +93,9 @@ def run_training(
         if trainer.state.episode >= cfg.episodes:
             return DONE, run_dir
         return trainer.train(), run_dir
-    cfg = resolve_train_config(preset, scenario, runs, episodes, seed, config_file, overrides)
-    run_dir = Path(out) if out is not None else Path("runs") / f"{cfg.preset}-{cfg.scenario}"
+    cfg = resolve_train_config(preset, scenario, runs, episodes, seed, config_file, overrides, env)
+    where = cfg.scenario if cfg.env is None else cfg.env.partition(":")[0].rsplit(".", 1)[-1]
+    run_dir = Path(out) if out is not None else Path("runs") / f"{cfg.preset}-{where}"
     trainer = Trainer(cfg, run_dir, overwrite=overwrite, progress=progress)
     return trainer.train(), run_dir
 
@@ -127,6 +146,8 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
     cfg = trainer.cfg
     if not 0 <= run_index < cfg.runs:
         raise ConfigError(f"--run-index must be in 0..{cfg.runs - 1}, got {run_index}")
+    if cfg.env is not None:
+        return [_render_external(trainer, Path(out_dir), seed, run_index)]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -142,3 +163,25 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
         save_gif(frames, path)
         paths.append(path)
     return paths
+
+
+def _render_external(trainer: Trainer, out_dir: Path, seed: int, run_index: int) -> Path:
+    """``episode-phase0.gif``: one greedy episode of a third-party env, drawn by its own
+    ``render_mode="rgb_array"`` (only the shown copy is built with it); refused when it has none."""
+    from macph.envs.render import save_gif
+
+    cfg = trainer.cfg
+    try:
+        env = make_env(cfg, num_worlds=cfg.runs, seed=seed, render_mode="rgb_array", render_world=run_index)
+    except ConfigError as exc:
+        raise ConfigError(f"render: {cfg.env} cannot be built with render_mode='rgb_array' ({exc})") from None
+    try:
+        obs = env.reset(0)
+        frames = [env.render()]
+        for _ in range(cfg.episode_length):
+            obs, _, _ = env.step(trainer.learner.act(obs, explore=False))
+            frames.append(env.render())
+    finally:
+        env.close()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return save_gif(frames, out_dir / "episode-phase0.gif")

@@ -9,11 +9,12 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import yaml
 
 from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
+from macph.envs.external import EXTERNAL, check_reference
 from macph.envs.schedule import PAPER_CHANGE_POINTS  # the one definition, in the lowest layer that needs it
 from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
 from macph.learner import PRESETS, LearnerConfig, make_preset
@@ -26,7 +27,13 @@ class TrainConfig:
     preset: str = "macph"
     """Algorithm preset the learner config was built from (ddpg, maddpg, matd3, mac, map, mah, macph, macph-td3)."""
     scenario: str = "navigation"
-    """Scenario: navigation, communication, or their non-stationary variants navigation-ns, communication-ns."""
+    """Scenario: navigation, communication, or their non-stationary variants navigation-ns, communication-ns (external: set by env)."""
+    env: str | None = None
+    """A third-party PettingZoo ParallelEnv instead of a scenario: 'module:callable' returning it (scenario is then 'external')."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the env callable (env_kwargs.KEY=VALUE; plain YAML values)."""
+    reward: Literal["own", "team"] = "own"
+    """env only: each agent learns from its own reward (own), or every agent from the mean over agents (team)."""
     runs: int = 1
     """Independent runs trained in lockstep as a batch (own seeds, networks, buffers, noise)."""
     episodes: int = 60_000
@@ -67,7 +74,8 @@ class TrainConfig:
     """The learner's switches and hyperparameters (resolved from the preset plus overrides)."""
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
+        self._check_external()
+        if self.scenario not in SCENARIOS and self.scenario != EXTERNAL:
             raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
         if self.preset not in PRESETS:
             raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
@@ -120,6 +128,51 @@ class TrainConfig:
                 f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
             )
 
+    def _check_external(self) -> None:
+        """``env``, ``env_kwargs`` and ``reward`` (a third-party env, :mod:`macph.envs.external`): ``env``
+        and a built-in scenario exclude each other, and the other two need ``env``."""
+        if self.env is None:
+            if self.scenario == EXTERNAL:
+                raise ConfigError(
+                    "scenario 'external' is recorded for runs on a third-party env: set env=module:callable"
+                )
+            if self.env_kwargs:
+                raise ConfigError(
+                    f"env_kwargs needs env (module:callable), got {self.env_kwargs!r} for {self.scenario}"
+                )
+            if self.reward != "own":
+                raise ConfigError(
+                    f"reward={self.reward!r} needs env (module:callable); the built-in scenarios' rewards "
+                    f"follow the convention ({self.convention})"
+                )
+            return
+        if not isinstance(self.env, str):
+            raise ConfigError(f"env must be a 'module:callable' string, got {self.env!r}")
+        check_reference(self.env)
+        if self.scenario != EXTERNAL:
+            raise ConfigError(
+                f"env and scenario exclude each other: with env={self.env} the scenario is recorded as "
+                f"'external', got scenario={self.scenario!r}"
+            )
+        if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
+            raise ConfigError(f"env_kwargs must be a mapping of keyword names to values, got {self.env_kwargs!r}")
+        try:  # the record is YAML: values must be plain data
+            if yaml.safe_load(yaml.safe_dump(self.env_kwargs)) != self.env_kwargs:
+                raise yaml.YAMLError
+        except yaml.YAMLError:
+            raise ConfigError(
+                f"env_kwargs must hold plain YAML values (numbers, strings, booleans, lists, mappings), "
+                f"got {self.env_kwargs!r}"
+            ) from None
+        if self.reward not in ("own", "team"):
+            raise ConfigError(f"reward must be one of ['own', 'team'], got {self.reward!r}")
+        for name, default in (("n_agents", 3), ("convention", "mpe")):
+            if getattr(self, name) != default:
+                raise ConfigError(
+                    f"{name} is for the built-in scenarios; an env's agents and rules are its own "
+                    f"(got {name}={getattr(self, name)!r} with env={self.env})"
+                )
+
     @property
     def non_stationary(self) -> bool:
         """Whether the scenario has a change-point schedule."""
@@ -154,7 +207,7 @@ class TrainConfig:
 
 def build_config(
     preset: str = "macph",
-    scenario: str = "navigation",
+    scenario: str | None = None,
     base: dict | None = None,
     overrides: dict[str, object] | None = None,
 ) -> TrainConfig:
@@ -162,11 +215,22 @@ def build_config(
 
     The learner starts from the preset's switches; ``base['learner']`` and ``learner.*`` overrides
     refine it. Unknown keys, wrong types and invalid values raise :class:`ConfigError`.
+    ``scenario`` None: ``external`` when the data name an ``env``, else ``navigation``. A config with an
+    ``env`` and no ``episode_length`` takes the env's own limit (its ``max_cycles``; the env is built once).
     """
-    data: dict = {"preset": preset, "scenario": scenario}
+    data: dict = {"preset": preset} if scenario is None else {"preset": preset, "scenario": scenario}
     data = merge(data, base or {})
     for key, value in (overrides or {}).items():
         set_dotted(data, key, value)
+    if "scenario" not in data:
+        data["scenario"] = EXTERNAL if data.get("env") is not None else "navigation"
+    if isinstance(data.get("env"), str) and data.get("scenario") == EXTERNAL and "episode_length" not in data:
+        from macph.envs.external import default_episode_length
+
+        kwargs = data.get("env_kwargs") or {}
+        if not isinstance(kwargs, dict):
+            raise ConfigError(f"env_kwargs must be a mapping of keyword names to values, got {kwargs!r}")
+        data["episode_length"] = default_episode_length(data["env"], kwargs)
     preset_name = data.get("preset", preset)
     if not isinstance(preset_name, str) or preset_name not in PRESETS:
         raise ConfigError(f"preset must be one of {sorted(PRESETS)}, got {preset_name!r}")
@@ -229,6 +293,9 @@ def training_identity(cfg: TrainConfig) -> dict:
     data = to_dict(cfg)
     for name in RECORD_ONLY_FIELDS:
         data.pop(name, None)
+    if cfg.env is None:  # the built-in scenarios' identities are what they were before env existed
+        for name in ("env", "env_kwargs", "reward"):
+            data.pop(name, None)
     learner = data["learner"]
     learner.pop("update_threads", None)
     replay = learner["replay"]

@@ -18,9 +18,11 @@ def greedy_returns(cfg: TrainConfig, learner: Learner, episodes: int, episode_in
 
     ``make_env(cfg, num_worlds, seed)`` builds the worlds (the training's own builder)."""
     env = make_env(cfg, num_worlds=cfg.runs, seed=cfg.seed + GREEDY_SEED_OFFSET)
+    # a third-party env has no phases: its k-th evaluation episode is its episode k of the evaluation seed
+    reset_evaluation = getattr(env, "reset_evaluation", None)
     total = np.zeros(cfg.runs)
-    for _ in range(episodes):
-        obs = env.reset(episode_index)
+    for k in range(episodes):
+        obs = env.reset(episode_index) if reset_evaluation is None else reset_evaluation(k)
         for _ in range(cfg.episode_length):
             obs, rew, _ = env.step(learner.act(obs, explore=False))
             total += rew.mean(axis=1)

@@ -32,6 +32,7 @@ import torch
 from macph.buffers import make_buffer
 from macph.configs import to_dict
 from macph.envs import make_vec_env
+from macph.envs.external import ExternalVecEnv
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
 from macph.provenance import environment
@@ -71,8 +72,20 @@ class LoopState:
     """Updates done (each trains every agent of every run once)."""
 
 
-def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None):
-    """The batched world for ``cfg`` (one world per run unless ``num_worlds`` says otherwise)."""
+def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None, **external: Any):
+    """The batched world for ``cfg`` (one world per run unless ``num_worlds`` says otherwise): a
+    :class:`~macph.envs.vec_env.VecEnv`, or with ``cfg.env`` an :class:`~macph.envs.external.ExternalVecEnv`
+    (``external``: its ``render_mode``, ``render_world``, ``log``)."""
+    if cfg.env is not None:
+        return ExternalVecEnv(
+            cfg.env,
+            num_worlds=cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds,
+            seed=cfg.seed if seed is None else seed,
+            episode_length=cfg.episode_length,
+            env_kwargs=cfg.env_kwargs,
+            reward=cfg.reward,
+            **external,
+        )
     kwargs: dict[str, Any] = {}
     if cfg.base_scenario == "navigation":
         kwargs["n_agents"] = cfg.n_agents
@@ -115,11 +128,14 @@ class Trainer:
         if cfg.non_stationary and cfg.change_points is None:
             cfg = replace(cfg, change_points=cfg.resolved_change_points)
         self.cfg = cfg
-        check_memory(cfg)  # refuse what cannot fit before anything is created
+        # a third-party env is built (and its spaces checked) before anything is created: its sizes
+        # are only known from it. Then refuse what cannot fit, before anything is created.
+        external = make_env(cfg, log=self.log) if cfg.env is not None else None
+        check_memory(cfg, None if external is None else external.spec)
         torch.set_num_threads(cfg.threads)
         self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
         resume = self.dir.claim(resume, overwrite)
-        self.env = make_env(cfg)
+        self.env = make_env(cfg) if external is None else external
         self.spec = self.env.spec
         self.learner = Learner(cfg.learner, self.spec, cfg.runs, seed=cfg.seed)
         self.buffer = make_buffer(
@@ -150,7 +166,10 @@ class Trainer:
         self.dir.release()
 
     def _write_meta(self, status: str) -> None:
-        self.dir.write_meta(status, vars(self.state).copy(), self.failed, self.spec, self._environment)
+        describe = getattr(self.env, "describe", None)  # a third-party env's agents and spaces
+        self.dir.write_meta(
+            status, vars(self.state).copy(), self.failed, self.spec, self._environment, describe() if describe else None
+        )
 
     def _write_returns(self) -> None:
         self.dir.write_returns(self.returns[:, : self.state.episode])
@@ -162,7 +181,8 @@ class Trainer:
                 "config": to_dict(self.cfg),
                 "loop": vars(self.state).copy(),
                 "learner": self.learner.state_dict(),
-                "env": pickle.dumps(self.env),
+                # a third-party env is rebuilt from the config (it may not pickle; episodes start with a seeded reset)
+                "env": {"external": self.cfg.env} if isinstance(self.env, ExternalVecEnv) else pickle.dumps(self.env),
                 "buffer": self.buffer.state_dict() if self.cfg.save_buffers else None,
                 "returns": self.returns[:, : self.state.episode].copy(),
                 "failed": dict(self.failed),
@@ -176,7 +196,8 @@ class Trainer:
         state = self.dir.load()
         self.state = LoopState(**state["loop"])
         self.learner.load_state_dict(state["learner"])
-        self.env = pickle.loads(state["env"])
+        if isinstance(state["env"], (bytes, bytearray)):  # a built-in world, pickled; else rebuilt from the config
+            self.env = pickle.loads(state["env"])
         if state["buffer"] is not None:
             self.buffer.load_state_dict(state["buffer"])
         elif self.state.steps > 0 and not self.readonly:
@@ -223,7 +244,6 @@ class Trainer:
     def _loop(self, bar, until: int) -> str:
         cfg, env, learner, buffer = self.cfg, self.env, self.learner, self.buffer
         R, E, N = cfg.runs, cfg.envs_per_run, self.spec.n_agents
-        done_flags = np.zeros((R, N), dtype=np.float32)
         ep_ret = np.zeros(R, dtype=np.float64)
         starts = cfg.learning_start_transitions
         timer = self.timer
@@ -262,14 +282,15 @@ class Trainer:
                     act.reshape(R, E, N, -1)[list(self.failed)] = 0.0
                 t2 = clock()
                 next_obs, rew, _ = env.step(act)
+                dones = env.last_dones  # [W, N] per-agent terminal flags (zeros for the built-in worlds)
                 t3 = clock()
                 if E == 1:
-                    buffer.add(obs, act, rew, next_obs, done_flags)
+                    buffer.add(obs, act, rew, next_obs, dones)
                     ep_ret += rew.mean(axis=1)
                 else:  # one transition per run per add: E adds per lockstep step
-                    o, a, r_, o2 = (x.reshape(R, E, *x.shape[1:]) for x in (obs, act, rew, next_obs))
+                    o, a, r_, o2, d = (x.reshape(R, E, *x.shape[1:]) for x in (obs, act, rew, next_obs, dones))
                     for e in range(E):
-                        buffer.add(o[:, e], a[:, e], r_[:, e], o2[:, e], done_flags)
+                        buffer.add(o[:, e], a[:, e], r_[:, e], o2[:, e], d[:, e])
                     ep_ret += r_.mean(axis=(1, 2))
                 obs = next_obs
                 t4 = clock()

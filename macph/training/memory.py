@@ -15,6 +15,7 @@ import os
 
 from macph.configs import ConfigError
 from macph.envs.scenarios import Communication, Navigation
+from macph.spec import EnvSpec
 from macph.training.config import TrainConfig
 
 __all__ = ["available_bytes", "check_memory", "estimate_bytes", "replay_reserve_bytes", "total_bytes"]
@@ -51,22 +52,30 @@ def total_bytes() -> int | None:
         return None
 
 
-def replay_reserve_bytes(cfg: TrainConfig) -> int:
-    """Address space the replay rings and trees reserve at once (``capacity`` slots, touched or not)."""
+def _sizes(cfg: TrainConfig, spec: EnvSpec | None) -> tuple[int, int, int, int]:
+    """``(N, obs_dim, act_dim, entities per world)`` of ``cfg``'s world; a third-party env's come from its
+    ``spec`` (its worlds are Python objects of their own, counted as no entities)."""
+    if spec is not None:
+        return spec.n_agents, spec.obs_dim, spec.act_dim, 0
     sc = Navigation(cfg.n_agents) if cfg.base_scenario == "navigation" else Communication()
-    N, od, ad = sc.n_agents, sc.base_obs_dim, sum(sc.act_heads)
+    entities = sc.n_agents + sc.n_landmarks + (_OBSTACLE_SLOTS if cfg.non_stationary else 0)
+    return sc.n_agents, sc.base_obs_dim, sum(sc.act_heads), entities
+
+
+def replay_reserve_bytes(cfg: TrainConfig, spec: EnvSpec | None = None) -> int:
+    """Address space the replay rings and trees reserve at once (``capacity`` slots, touched or not)."""
+    N, od, ad, _ = _sizes(cfg, spec)
     L = cfg.learner
     trees = 2 * 2 * 8 * L.agent_groups(N) if L.replay.kind != "uniform" else 0  # two nodes a leaf, leaves rounded up
     return L.replay.capacity * cfg.runs * (N * (2 * od + ad + 2) * 4 + trees)
 
 
-def estimate_bytes(cfg: TrainConfig) -> int:
-    """Bytes the training of ``cfg`` will hold at its peak (see the module docstring)."""
-    sc = Navigation(cfg.n_agents) if cfg.base_scenario == "navigation" else Communication()
-    N, od, ad = sc.n_agents, sc.base_obs_dim, sum(sc.act_heads)
+def estimate_bytes(cfg: TrainConfig, spec: EnvSpec | None = None) -> int:
+    """Bytes the training of ``cfg`` will hold at its peak (see the module docstring); ``spec``: the
+    sizes of a third-party env (``cfg.env``)."""
+    N, od, ad, entities = _sizes(cfg, spec)
     R, E, L = cfg.runs, cfg.envs_per_run, cfg.learner
     W = R * E
-    entities = N + sc.n_landmarks + (_OBSTACLE_SLOTS if cfg.non_stationary else 0)
     # replay: the ring fills as far as training writes it; float32 rows, float64 trees (2 nodes a leaf)
     filled = min(L.replay.capacity, cfg.episodes * cfg.episode_length * E)
     row = N * (2 * od + ad + 2) * 4
@@ -95,15 +104,16 @@ def _gb(n: float) -> str:
     return f"{n / 2**30:,.1f} GiB" if n < 2**50 else f"{n / 2**30:.2e} GiB"
 
 
-def check_memory(cfg: TrainConfig) -> int:
-    """Refuse (``ConfigError``) a configuration whose estimate exceeds the available memory; returns the estimate."""
-    reserve, limit = replay_reserve_bytes(cfg), total_bytes()
+def check_memory(cfg: TrainConfig, spec: EnvSpec | None = None) -> int:
+    """Refuse (``ConfigError``) a configuration whose estimate exceeds the available memory; returns the
+    estimate. ``spec``: the sizes of a third-party env (``cfg.env``), whose sizes the config does not say."""
+    reserve, limit = replay_reserve_bytes(cfg, spec), total_bytes()
     if limit is not None and reserve > limit:
         raise ConfigError(
             f"learner.replay.capacity={cfg.learner.replay.capacity} with runs={cfg.runs} reserves about "
             f"{_gb(reserve)} for the replay buffers; this machine has {_gb(limit)} of memory and swap in all"
         )
-    need = estimate_bytes(cfg)
+    need = estimate_bytes(cfg, spec)
     have = available_bytes()
     if have is not None and need > have:
         raise ConfigError(

@@ -141,7 +141,9 @@ class RunDirectory:
             self._lock = None
 
     # ------------------------------------------------------------------ records
-    def write_meta(self, status: str, loop: dict, failed: dict[int, str], spec: Any, env_record: dict) -> None:
+    def write_meta(
+        self, status: str, loop: dict, failed: dict[int, str], spec: Any, env_record: dict, env_info: dict | None = None
+    ) -> None:
         meta = {
             "status": status,
             **loop,
@@ -153,7 +155,9 @@ class RunDirectory:
                 "obs_dim": spec.obs_dim,
                 "act_heads": list(spec.act_heads),
                 "episode_length": spec.episode_length,
+                **({"act_mask": [list(r) for r in spec.act_mask]} if getattr(spec, "act_mask", None) else {}),
             },
+            **({"external_env": env_info} if env_info is not None else {}),
             "versions": {
                 "macph": macph.__version__,
                 "torch": torch.__version__,

@@ -19,9 +19,11 @@ def summary_text(cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float],
     """The summary of ``returns [R, episodes_done]`` of a run of ``cfg``."""
     done = returns.shape[1]
     lines = [
-        f"# {cfg.preset} on {cfg.scenario}: {cfg.runs} run(s) x {done} episodes",
+        f"# {cfg.preset} on {cfg.env or cfg.scenario}: {cfg.runs} run(s) x {done} episodes",
         "",
-        f"Team return per episode (sum over the {cfg.episode_length} steps of the team reward).",
+        f"Team return per episode (sum over the {cfg.episode_length} steps of the team reward)."
+        if cfg.env is None
+        else f"Team return per episode (mean over agents of each agent's reward summed over the {cfg.episode_length} steps).",
         "",
     ]
     every = cfg.eval_every

@@ -1,0 +1,500 @@
+"""Any PettingZoo ``ParallelEnv`` as a scenario: :class:`ExternalVecEnv`, W copies behind the ``VecEnv`` interface.
+
+The trainer sees what it sees of a built-in scenario (``spec``, ``reset(episode)``, ``step(act)``,
+``last_dones``); this module maps a third-party env's spaces and episodes onto that interface:
+
+- **Agents** are ``env.possible_agents``, in that order; ``N = len(possible_agents)``.
+- **Observations** of every agent are flattened to float32 (a ``Box`` is reshaped, other gymnasium
+  spaces go through ``gymnasium.spaces.flatten``) and zero-padded at the end to the largest size, which
+  is ``spec.obs_dim``.
+- **Actions**: every agent has one soft action head (``spec.act_heads == (max size,)``). ``Discrete(n)``:
+  the env receives ``start + argmax`` over the agent's own first n entries of the acted soft vector (under
+  Gumbel exploration that vector is a Gumbel-softmax sample, so its arg-max is a sample of the policy);
+  ``Box(low, high, (d,))``: the env receives ``low + (high - low) * p`` of the first d entries, a point on
+  the probability simplex scaled into the box (MPE's continuous actions; not a general continuous
+  head). Slots past an agent's own size are padding: ``spec.act_mask`` marks them, and the learner makes
+  their probability exactly 0. Other action spaces are refused.
+- **Rewards**: ``own`` (each agent its own reward) or ``team`` (every agent the mean over agents).
+- **Episodes** run ``episode_length`` steps. An agent that terminates gets ``done = 1`` for that step;
+  from then on its slots are absorbing until the next reset: its last observation is held, its reward is
+  0, its done flag 1, and the env receives no action for it. An agent truncated by the env before
+  ``episode_length`` is absorbing the same way (its truncating step keeps ``done = 0``), with a warning
+  once, since the steps after it are then not the env's.
+- **Seeds**: copy w is reset with ``seed_for(base_seed, w, episode)`` at every episode, so an episode is
+  reproducible from the config alone (the env is rebuilt, never pickled) and action-space sampling is
+  never used.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..configs import ConfigError
+from ..spec import EnvSpec
+
+__all__ = [
+    "EXTERNAL",
+    "ExternalVecEnv",
+    "AgentSpace",
+    "default_episode_length",
+    "env_reference",
+    "load_env_factory",
+    "seed_for",
+]
+
+EXTERNAL = "external"
+"""The ``scenario`` recorded for a run on a third-party env (``TrainConfig.env``)."""
+
+EPISODE_LIMIT_ATTRIBUTES = ("max_cycles", "max_steps")
+"""Attributes of a PettingZoo env (or its ``unwrapped``) read as its episode length, in this order."""
+
+
+def seed_for(base_seed: int, world: int, episode: int) -> int:
+    """The ``reset`` seed of copy ``world`` at episode ``episode``: a 32-bit draw of
+    ``SeedSequence(entropy=base_seed, spawn_key=(world, episode))``."""
+    s = np.random.SeedSequence(entropy=int(base_seed), spawn_key=(int(world), int(episode)))
+    return int(s.generate_state(1, dtype=np.uint32)[0])
+
+
+# ---------------------------------------------------------------------------------------------- factories
+def _split_reference(ref: str) -> tuple[str, str]:
+    if not isinstance(ref, str) or ref.count(":") != 1:
+        raise ConfigError(f"env must be 'module:callable' (e.g. mpe2.simple_spread_v4:parallel_env), got {ref!r}")
+    module, _, name = ref.partition(":")
+    module, name = module.strip(), name.strip()
+    if not module or not name:
+        raise ConfigError(f"env must be 'module:callable' (e.g. mpe2.simple_spread_v4:parallel_env), got {ref!r}")
+    return module, name
+
+
+def check_reference(ref: str) -> None:
+    """Refuse a string that is not of the form ``module:callable`` (nothing is imported)."""
+    _split_reference(ref)
+
+
+def load_env_factory(ref: str) -> Callable[..., Any]:
+    """The callable named by ``module:qualname`` (imported), with a clear :class:`ConfigError` otherwise."""
+    module_name, qualname = _split_reference(ref)
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ConfigError(f"env {ref}: cannot import module {module_name!r} ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - a user's module may raise anything on import
+        raise ConfigError(f"env {ref}: importing {module_name!r} failed: {type(exc).__name__}: {exc}") from None
+    for part in qualname.split("."):
+        if not hasattr(obj, part):
+            raise ConfigError(f"env {ref}: {module_name!r} has no attribute {qualname!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ConfigError(f"env {ref}: {qualname!r} is a {type(obj).__name__}, not a callable returning a ParallelEnv")
+    return obj
+
+
+def env_reference(env: str | Callable[..., Any]) -> str:
+    """``module:qualname`` of ``env`` (a string is checked and returned as is).
+
+    A callable is accepted only when importing that name gives back the same object, so that the run's
+    record can rebuild it (``resume``, ``eval``, ``render``); a lambda, a local function or one defined in
+    ``__main__`` is refused."""
+    if isinstance(env, str):
+        check_reference(env)
+        return env
+    if not callable(env):
+        raise ConfigError(f"env must be 'module:callable' or a callable returning a ParallelEnv, got {env!r}")
+    module, qualname = getattr(env, "__module__", None), getattr(env, "__qualname__", None)
+    hint = "define it at module level in an importable module, or pass 'module:callable'"
+    if not module or not qualname or "<" in qualname:
+        raise ConfigError(f"env {env!r} has no importable name, so the run's record could not rebuild it; {hint}")
+    if module == "__main__":
+        raise ConfigError(f"env {qualname} is defined in __main__, which resume, eval and render cannot import; {hint}")
+    ref = f"{module}:{qualname}"
+    try:
+        found = load_env_factory(ref)
+    except ConfigError:
+        found = None
+    if found is not env:
+        raise ConfigError(f"env {env!r}: importing {ref} does not give back the same callable; {hint}")
+    return ref
+
+
+def _is_parallel_env(env: Any) -> bool:
+    try:
+        from pettingzoo.utils.env import ParallelEnv
+    except ImportError:  # pragma: no cover - pettingzoo is a dependency
+        ParallelEnv = ()  # noqa: N806
+    if ParallelEnv and isinstance(env, ParallelEnv):
+        return True
+    return all(hasattr(env, a) for a in ("possible_agents", "reset", "step", "observation_space", "action_space"))
+
+
+def _build(ref: str, factory: Callable[..., Any], kwargs: Mapping[str, Any]) -> Any:
+    try:
+        env = factory(**kwargs)
+    except Exception as exc:  # noqa: BLE001 - the user's constructor may raise anything
+        args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+        raise ConfigError(f"env {ref}({args}) raised {type(exc).__name__}: {exc}") from None
+    if not _is_parallel_env(env):
+        what = type(env).__name__
+        hint = ""
+        if hasattr(env, "agent_iter") or hasattr(env, "last"):
+            hint = " (an AEC env: pass its parallel_env, or wrap it with pettingzoo.utils.conversions.aec_to_parallel)"
+        raise ConfigError(f"env {ref} returned a {what}, not a PettingZoo ParallelEnv{hint}")
+    return env
+
+
+def episode_limit(env: Any) -> int | None:
+    """The env's own episode length (``max_cycles`` or ``max_steps`` of the env or its ``unwrapped``), if any."""
+    for obj in (env, getattr(env, "unwrapped", None)):
+        for name in EPISODE_LIMIT_ATTRIBUTES:
+            value = getattr(obj, name, None) if obj is not None else None
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value > 0:
+                return int(value)
+    return None
+
+
+def default_episode_length(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> int:
+    """The episode length of a config that names ``env`` but no ``episode_length``: the env's own limit
+    (:func:`episode_limit`); an env without one must be given ``episode_length``."""
+    env = _build(ref, load_env_factory(ref), dict(env_kwargs or {}))
+    try:
+        limit = episode_limit(env)
+    finally:
+        _close(env)
+    if limit is None:
+        raise ConfigError(
+            f"env {ref} has no max_cycles or max_steps to read its episode length from; "
+            f"set episode_length (--set episode_length=T) to its time limit"
+        )
+    return limit
+
+
+def _close(env: Any) -> None:
+    close = getattr(env, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:  # noqa: BLE001 - closing a probe must not fail a training
+            pass
+
+
+# ---------------------------------------------------------------------------------------------- spaces
+@dataclass(frozen=True)
+class AgentSpace:
+    """How one agent's spaces map onto the padded interface."""
+
+    name: str
+    """The agent's name in the env."""
+    obs_size: int
+    """Flattened observation size (before padding)."""
+    obs_flatten: bool
+    """Whether observations need ``gymnasium.spaces.flatten`` (a non-Box space)."""
+    act_kind: str
+    """``discrete`` or ``box``."""
+    act_size: int
+    """Action slots the agent really has (n of Discrete(n), d of Box((d,)))."""
+    act_start: int = 0
+    """Discrete: the ``start`` of the space (the env's action is ``start + argmax``)."""
+    low: np.ndarray | None = None
+    """Box: the lower bound, float ``[d]``."""
+    high: np.ndarray | None = None
+    """Box: the upper bound, float ``[d]``."""
+    dtype: Any = None
+    """Box: the action dtype the env expects."""
+    obs_space: Any = None
+    """The agent's observation space (for flattening)."""
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record (meta.json)."""
+        act = f"Discrete({self.act_size}, start={self.act_start})" if self.act_kind == "discrete" else "Box"
+        if self.act_kind == "box":
+            act = f"Box({self.low.tolist()}, {self.high.tolist()}, ({self.act_size},))"  # type: ignore[union-attr]
+        return {"name": self.name, "obs_size": self.obs_size, "action": act}
+
+
+def _agent_space(env: Any, agent: str) -> AgentSpace:
+    from gymnasium import spaces
+
+    obs_space = env.observation_space(agent)
+    act_space = env.action_space(agent)
+    if isinstance(obs_space, spaces.Box):
+        if not np.issubdtype(obs_space.dtype, np.number):
+            raise ConfigError(f"agent {agent!r}: observation space {obs_space} is not numeric")
+        obs_size, flatten = int(np.prod(obs_space.shape, dtype=np.int64)), False
+    else:
+        try:
+            obs_size, flatten = int(spaces.flatdim(obs_space)), True
+        except (NotImplementedError, ValueError, TypeError):
+            raise ConfigError(
+                f"agent {agent!r}: observation space {obs_space} cannot be flattened to a vector "
+                f"(Box, Discrete, MultiDiscrete, MultiBinary, Tuple and Dict can)"
+            ) from None
+    if obs_size < 1:
+        raise ConfigError(f"agent {agent!r}: observation space {obs_space} is empty")
+    if isinstance(act_space, spaces.Discrete):
+        if int(act_space.n) < 1:
+            raise ConfigError(f"agent {agent!r}: action space {act_space} has no action")
+        return AgentSpace(
+            agent, obs_size, flatten, "discrete", int(act_space.n), int(act_space.start), obs_space=obs_space
+        )
+    if isinstance(act_space, spaces.Box):
+        if len(act_space.shape) != 1 or act_space.shape[0] < 1:
+            raise ConfigError(
+                f"agent {agent!r}: action space {act_space} is not a vector Box(low, high, (d,)); "
+                f"only Discrete and 1-D Box actions are supported"
+            )
+        if not np.issubdtype(act_space.dtype, np.floating):
+            raise ConfigError(f"agent {agent!r}: action space {act_space} is not a floating-point Box")
+        low, high = np.asarray(act_space.low, np.float64), np.asarray(act_space.high, np.float64)
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):
+            raise ConfigError(
+                f"agent {agent!r}: action space {act_space} is unbounded; the soft action head needs finite "
+                f"low and high (it acts with low + (high - low) * p, p on the simplex)"
+            )
+        return AgentSpace(
+            agent,
+            obs_size,
+            flatten,
+            "box",
+            int(act_space.shape[0]),
+            low=low,
+            high=high,
+            dtype=act_space.dtype,
+            obs_space=obs_space,
+        )
+    raise ConfigError(
+        f"agent {agent!r}: action space {act_space} is not supported; "
+        f"only Discrete(n) and Box(low, high, (d,)) actions are (MultiDiscrete, Dict, Tuple, ... are not)"
+    )
+
+
+def describe_spaces(agents: list[AgentSpace]) -> list[dict[str, Any]]:
+    """Per-agent plain-data description (agent name, observation size, action space)."""
+    return [a.describe() for a in agents]
+
+
+# ---------------------------------------------------------------------------------------------- the env
+_WARNED: set[tuple[str, int]] = set()
+"""(env, episode_length) pairs whose early truncation was already reported in this process."""
+
+
+class ExternalVecEnv:
+    """W copies of a PettingZoo ``ParallelEnv`` stepped in a Python loop, as a ``VecEnv`` (see the module docstring).
+
+    env: ``module:callable`` (or the callable itself) returning a ParallelEnv; ``env_kwargs`` are passed to it.
+    num_worlds: W copies (runs × worlds per run, run-major). seed: the base seed of :func:`seed_for`.
+    episode_length: steps per episode; None = the env's own ``max_cycles`` (or ``max_steps``).
+    reward: ``own`` or ``team``. render_mode: passed (with ``env_kwargs``) to copy ``render_world`` only.
+    log: where the one-time truncation warning goes (stderr by default).
+    """
+
+    def __init__(
+        self,
+        env: str | Callable[..., Any],
+        num_worlds: int,
+        seed: int,
+        episode_length: int | None = None,
+        env_kwargs: Mapping[str, Any] | None = None,
+        reward: str = "own",
+        render_mode: str | None = None,
+        render_world: int = 0,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be an int >= 1, got {num_worlds!r}")
+        if reward not in ("own", "team"):
+            raise ConfigError(f"reward must be 'own' or 'team', got {reward!r}")
+        if callable(env) and not isinstance(env, str):
+            factory: Callable[..., Any] = env
+            self.ref = getattr(env, "__module__", "?") + ":" + getattr(env, "__qualname__", repr(env))
+        else:
+            self.ref = str(env)
+            factory = load_env_factory(self.ref)
+        self.env_kwargs = dict(env_kwargs or {})
+        self.num_worlds = int(num_worlds)
+        self.seed = int(seed)
+        self.reward = reward
+        self.name = self.ref
+        self.log = log or (lambda msg: print(msg, file=sys.stderr))
+        self.render_world = int(render_world) if render_mode is not None else -1
+        kwargs = [
+            {**self.env_kwargs, "render_mode": render_mode} if w == self.render_world else self.env_kwargs
+            for w in range(self.num_worlds)
+        ]
+        self.envs = [_build(self.ref, factory, kw) for kw in kwargs]
+        first = self.envs[0]
+        self.agents: list[str] = list(first.possible_agents)
+        if not self.agents:
+            raise ConfigError(f"env {self.ref} has no possible_agents")
+        for e in self.envs[1:]:
+            if list(e.possible_agents) != self.agents:
+                raise ConfigError(f"env {self.ref}: copies disagree on possible_agents; the env must be deterministic")
+        self.spaces = [_agent_space(first, a) for a in self.agents]
+        if episode_length is None:
+            episode_length = episode_limit(first)
+            if episode_length is None:
+                raise ConfigError(
+                    f"env {self.ref} has no max_cycles or max_steps; set episode_length to its time limit"
+                )
+        if isinstance(episode_length, bool) or int(episode_length) < 1:
+            raise ConfigError(f"episode_length must be an integer >= 1, got {episode_length!r}")
+        self.env_limit = episode_limit(first)
+        N = len(self.agents)
+        od = max(s.obs_size for s in self.spaces)
+        ad = max(s.act_size for s in self.spaces)
+        mask = tuple(tuple(k < s.act_size for k in range(ad)) for s in self.spaces)
+        self.spec = EnvSpec(
+            n_agents=N,
+            obs_dim=od,
+            act_heads=(ad,),
+            episode_length=int(episode_length),
+            act_mask=None if all(all(row) for row in mask) else mask,
+        )
+        self.n_agents, self.obs_dim, self.act_dim = N, od, ad
+        self.episode_length = int(episode_length)
+        self.episode = 0
+        self.t = self.episode_length  # no episode running until the first reset
+        self._act_shape = (self.num_worlds, N, ad)
+        self._obs = np.zeros((self.num_worlds, N, od), dtype=np.float32)
+        self._gone = np.ones((self.num_worlds, N), dtype=bool)
+        self.last_dones = np.zeros((self.num_worlds, N), dtype=np.float32)
+        """float32 ``[W, N]``: per-agent terminal flags of the last ``step`` (1 = terminated at or before it)."""
+        self._warned_truncation = False
+        """This env has warned about an early truncation (see :data:`_WARNED`)."""
+
+    # -- interface -------------------------------------------------------------------------------
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the env and its agents (meta.json)."""
+        return {
+            "env": self.ref,
+            "env_kwargs": dict(self.env_kwargs),
+            "reward": self.reward,
+            "agents": describe_spaces(self.spaces),
+            "env_episode_limit": self.env_limit,
+        }
+
+    def _write_obs(self, w: int, i: int, value: Any) -> None:
+        sp = self.spaces[i]
+        if sp.obs_flatten:
+            from gymnasium import spaces
+
+            flat = np.asarray(spaces.flatten(sp.obs_space, value), dtype=np.float32).reshape(-1)
+        else:
+            flat = np.asarray(value, dtype=np.float32).reshape(-1)
+        if flat.size != sp.obs_size:
+            raise ValueError(
+                f"env {self.ref}: agent {sp.name!r} observed {flat.size} values, its space says {sp.obs_size}"
+            )
+        self._obs[w, i, : sp.obs_size] = flat
+        self._obs[w, i, sp.obs_size :] = 0.0
+
+    def reset(self, episode: int = 0) -> np.ndarray:
+        """Start episode ``episode`` in every copy (copy w seeded with ``seed_for(seed, w, episode)``);
+        returns obs float32 ``[W, N, obs_dim]`` (zero-padded)."""
+        self.episode = int(episode)
+        self.t = 0
+        self._obs[...] = 0.0
+        self.last_dones[...] = 0.0
+        for w, env in enumerate(self.envs):
+            out = env.reset(seed=seed_for(self.seed, w, self.episode))
+            obs = out[0] if isinstance(out, tuple) else out  # pettingzoo >= 1.23: (obs, infos)
+            for i, agent in enumerate(self.agents):
+                present = agent in obs
+                self._gone[w, i] = not present
+                if present:
+                    self._write_obs(w, i, obs[agent])
+        self.last_dones[self._gone] = 1.0
+        return self._obs.copy()
+
+    def reset_evaluation(self, k: int) -> np.ndarray:
+        """Start the k-th greedy evaluation episode: ``reset(k)`` (the env has no phases, so evaluation
+        episodes are numbered from 0 and are the same at every evaluation point)."""
+        return self.reset(k)
+
+    def env_action(self, i: int, soft: np.ndarray) -> Any:
+        """What the env receives for agent ``i`` from its soft action vector ``[act_dim]``."""
+        sp = self.spaces[i]
+        p = soft[: sp.act_size]
+        if sp.act_kind == "discrete":
+            return sp.act_start + int(np.argmax(p))
+        a = sp.low + (sp.high - sp.low) * np.asarray(p, dtype=np.float64)  # type: ignore[operator]
+        return np.clip(a, sp.low, sp.high).astype(sp.dtype)
+
+    def step(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Advance every copy; ``act`` float ``[W, N, act_dim]`` soft action vectors.
+
+        Returns obs float32 ``[W, N, obs_dim]``, reward float32 ``[W, N]`` and ``done`` (True once
+        ``episode_length`` steps have been taken). Per-agent terminal flags are in :attr:`last_dones`."""
+        if self.t >= self.episode_length:
+            raise RuntimeError("episode is over: call reset(episode) before step")
+        act = np.asarray(act)
+        if act.shape != self._act_shape:
+            raise ValueError(f"act must have shape {self._act_shape}, got {act.shape}")
+        rew = np.zeros((self.num_worlds, self.n_agents), dtype=np.float64)
+        was_gone = self._gone.copy()
+        truncated_early = False
+        for w, env in enumerate(self.envs):
+            live = [i for i in range(self.n_agents) if not self._gone[w, i]]
+            if not live:
+                continue  # every agent gone: the world stays absorbing until the next reset
+            actions = {self.agents[i]: self.env_action(i, act[w, i]) for i in live}
+            obs, rewards, terms, truncs, _ = env.step(actions)
+            now = set(getattr(env, "agents", self.agents))
+            for i in live:
+                agent = self.agents[i]
+                if agent in obs:
+                    self._write_obs(w, i, obs[agent])
+                rew[w, i] = float(rewards.get(agent, 0.0))
+                if truncs.get(agent, False) and not terms.get(agent, False):
+                    self._gone[w, i] = True  # this step bootstraps (done 0); the steps after it absorb
+                    truncated_early |= self.t + 1 < self.episode_length
+                elif terms.get(agent, False) or agent not in now:  # an agent removed without a flag ends too
+                    self.last_dones[w, i] = 1.0
+                    self._gone[w, i] = True
+        # slots gone before this step: held observation, reward 0, done 1
+        self.last_dones[was_gone] = 1.0
+        self.t += 1
+        key = (self.ref, self.episode_length)
+        if truncated_early and not self._warned_truncation and key not in _WARNED:
+            self._warned_truncation = True
+            _WARNED.add(key)  # said once per process (evaluation worlds are built anew)
+            limit = f" (the env's limit is {self.env_limit})" if self.env_limit else ""
+            self.log(
+                f"warning: env {self.ref} truncated an episode at step {self.t} of episode_length="
+                f"{self.episode_length}{limit}; the agents it truncated are absorbing (reward 0, done 1) "
+                f"until the episode ends, which is not the env's own dynamics: set episode_length to the "
+                f"env's limit"
+            )
+        if self.reward == "team":
+            rew[...] = rew.mean(axis=1, keepdims=True)
+        return self._obs.copy(), rew.astype(np.float32), self.t >= self.episode_length
+
+    # -- rendering ---------------------------------------------------------------------------------
+    def render(self) -> np.ndarray:
+        """RGB frame (uint8 ``[H, W, 3]``) of the copy built with ``render_mode``."""
+        if self.render_world < 0:
+            raise ConfigError(f"env {self.ref} was built without render_mode")
+        try:
+            frame = self.envs[self.render_world].render()
+        except Exception as exc:  # noqa: BLE001 - the env's renderer may raise anything
+            raise ConfigError(f"env {self.ref} could not render: {type(exc).__name__}: {exc}") from None
+        arr = np.asarray(frame) if frame is not None else None
+        if arr is None or arr.ndim != 3 or arr.shape[-1] not in (3, 4):
+            raise ConfigError(f"env {self.ref} does not render rgb_array frames (render() gave {type(frame).__name__})")
+        return np.ascontiguousarray(arr[..., :3]).astype(np.uint8, copy=False)
+
+    def close(self) -> None:
+        """Close every copy."""
+        for env in self.envs:
+            _close(env)
+
+    def __getstate__(self) -> dict[str, Any]:
+        raise TypeError(
+            "ExternalVecEnv is not pickled: third-party envs may not pickle; rebuild it from the config "
+            "(every episode starts with a seeded reset)"
+        )
