@@ -5,7 +5,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-__all__ = ["NewPriority", "RecentWeight", "ReplayConfig", "ReplayKind", "WeightNorm"]
+__all__ = ["NewPriority", "RecentWeight", "ReplayConfig", "ReplayKind", "WeightNorm", "per_run", "PER_RUN_FIELDS"]
+
+PER_RUN_FIELDS = ("learner.replay.recent", "learner.apsn.sigma0", "learner.apsn.sigma_des")
+"""Fields that take one value per run (a list as long as ``runs``) as well as one value for all: the
+grid points of Figures 4 and 5 then train as the runs of one batched job (docs/design-choices.md)."""
+
+
+def per_run(value: float | tuple[float, ...], runs: int, name: str) -> tuple[float, ...]:
+    """``value`` for each of ``runs`` runs: a scalar repeated, or a sequence that must be ``runs`` long."""
+    if isinstance(value, (tuple, list)):
+        if len(value) != runs:
+            raise ValueError(f"{name} gives {len(value)} per-run values for {runs} runs; give one value or {runs}")
+        return tuple(value)
+    return (value,) * runs
+
 
 ReplayKind = Literal["uniform", "prioritised", "composite"]
 WeightNorm = Literal["batch", "buffer"]
@@ -26,9 +40,11 @@ class ReplayConfig:
     ``composite`` (CERB: the ``recent`` newest transitions plus PER over the whole buffer)."""
     capacity: int = 1_000_000
     """Transitions kept per run (FIFO ring; the oldest is overwritten when full)."""
-    recent: int = 128
+    recent: int | tuple[int, ...] = 128
     """|T|, the transition buffer of CERB: how many of the newest transitions every composite batch
-    contains. Composite only; must be smaller than ``capacity`` and than the batch size."""
+    contains. Composite only; must be smaller than ``capacity`` and than the batch size. A list gives
+    one |T| per run (as long as ``runs``; the batch size stays the same, so the prioritised part is
+    ``B - |T|`` per run); not with ``staging``."""
     alpha: float = 0.6
     """Priority exponent: P(i) = p_i^alpha / sum_k p_k^alpha (0 gives uniform sampling)."""
     beta0: float = 0.4
@@ -66,12 +82,13 @@ class ReplayConfig:
         kinds = get_args(ReplayKind)
         if self.kind not in kinds:
             raise ValueError(f"replay.kind must be one of {', '.join(kinds)}, got {self.kind!r}")
-        for name in ("capacity", "recent"):
-            value = getattr(self, name)
+        for name, value in (("capacity", self.capacity), *(("recent", v) for v in self.recent_values)):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"replay.{name} must be an int, got {value!r}")
             if value <= 0:
                 raise ValueError(f"replay.{name} must be > 0, got {value}")
+        if isinstance(self.recent, (tuple, list)) and not self.recent:
+            raise ValueError("replay.recent must be an int or a non-empty list of ints (one per run), got []")
         if not 0 <= self.alpha < float("inf"):  # also rejects NaN
             raise ValueError(f"replay.alpha must be a finite number >= 0, got {self.alpha}")
         if not 0 <= self.beta0 <= 1:
@@ -88,11 +105,25 @@ class ReplayConfig:
             raise ValueError(f"replay.priority_clip must be a finite number >= 0 (0 = off), got {self.priority_clip}")
         if self.new_priority not in get_args(NewPriority):
             raise ValueError(f"replay.new_priority must be 'running_max' or 'tree_max', got {self.new_priority!r}")
-        if self.kind == "composite" and self.recent >= self.capacity:
+        if self.kind == "composite" and self.recent_max >= self.capacity:
             raise ValueError(
                 f"replay.recent must be < replay.capacity for composite replay, "
                 f"got recent={self.recent}, capacity={self.capacity}"
             )
+        if self.staging and len(set(self.recent_values)) > 1:
+            raise ValueError(
+                f"replay.staging takes one |T| for every run, got per-run recent={list(self.recent_values)}"
+            )
+
+    @property
+    def recent_values(self) -> tuple[int, ...]:
+        """``recent`` as a tuple: the per-run values, or the one value."""
+        return tuple(self.recent) if isinstance(self.recent, (tuple, list)) else (self.recent,)
+
+    @property
+    def recent_max(self) -> int:
+        """The largest |T| of any run."""
+        return max(self.recent_values)
 
     def beta_at(self, progress: float) -> float:
         """The linearly annealed IS exponent at training ``progress`` in [0, 1] (clipped):

@@ -438,12 +438,16 @@ class PrioritisedReplay(ReplayBuffer):
             td = np.minimum(td, self.priority_clip)
         return td + self.eps
 
-    def _sample_raw(self, k: int, beta: float, n_main: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _sample_raw(
+        self, k: int, beta: float, n_main: int | None = None, counts: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """k stratified slots per tree ``[T, k]``, their raw IS weights ``(n·P)^-beta`` ``[T, k]`` and the
-        normaliser ``[T, 1]`` that ``weight_norm`` names (n = ``n_main``, default ``len``)."""
+        normaliser ``[T, 1]`` that ``weight_norm`` names (n = ``n_main``, default ``len``). ``counts``
+        ``[T]``: tree t draws only ``counts[t]`` samples (``SumTree.stratified_sample``); its other
+        columns repeat its first, so they leave the batch maximum unchanged."""
         self.flush()
         n = self._size if n_main is None else n_main
-        slots = self._main_slots(self.tree.stratified_sample(k, self._rng, self._size))
+        slots = self._main_slots(self.tree.stratified_sample(k, self._rng, self._size, counts))
         prob = self.tree.get(slots) / self.tree.total()[:, None]
         w = (n * prob) ** (-beta)
         if self.weight_norm == "batch":
@@ -581,7 +585,7 @@ class CompositeReplay(PrioritisedReplay):
         act_dim: int,
         capacity: int,
         seed: int,
-        recent: int = 128,
+        recent: int | tuple[int, ...] | list[int] = 128,
         alpha: float = 0.6,
         eps: float = 1e-6,
         groups: int | None = None,
@@ -605,15 +609,25 @@ class CompositeReplay(PrioritisedReplay):
             priority_clip=priority_clip,
             new_priority=new_priority,
         )
-        if isinstance(recent, bool) or not isinstance(recent, (int, np.integer)) or recent <= 0:
-            raise ValueError(f"recent must be a positive int, got {recent!r}")
-        if recent >= self.capacity:
-            raise ValueError(f"recent must be < capacity, got recent={recent}, capacity={self.capacity}")
+        ks = tuple(recent) if isinstance(recent, (tuple, list, np.ndarray)) else (recent,) * self.num_runs
+        if len(ks) != self.num_runs:
+            raise ValueError(f"recent gives {len(ks)} per-run values for {self.num_runs} runs")
+        for k in ks:
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k <= 0:
+                raise ValueError(f"recent must be a positive int (or one per run), got {recent!r}")
+            if k >= self.capacity:
+                raise ValueError(f"recent must be < capacity, got recent={recent}, capacity={self.capacity}")
+        if staging and len(set(ks)) > 1:
+            raise ValueError(f"staging takes one recent for every run, got {list(ks)}")
         if recent_weight not in ("joint", "one", "mean"):
             raise ValueError(f"recent_weight must be one of joint, one, mean, got {recent_weight!r}")
         if not isinstance(staging, (bool, np.bool_)):
             raise ValueError(f"staging must be a bool, got {staging!r}")
-        self.recent = int(recent)
+        self.recent = max(int(k) for k in ks)
+        """|T| (the largest, when runs have their own)."""
+        self._recent_arg = [int(k) for k in ks] if isinstance(recent, (tuple, list, np.ndarray)) else int(recent)
+        # per-run |T|: the recent part of tree t's batch is its first k_t entries; None = one |T| for all
+        self._k_tree = np.repeat(np.asarray(ks, dtype=np.int64), self.groups) if len(set(ks)) > 1 else None  # [T]
         self.recent_weight = recent_weight
         self.staging = bool(staging)
         self._zero_leaves = self.staging
@@ -673,6 +687,8 @@ class CompositeReplay(PrioritisedReplay):
         return slots
 
     def _draw(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._k_tree is not None:
+            return self._draw_per_run(batch_size, beta)
         k = self.recent
         n_main = self._size - k if self.staging else self._size
         d_slots, d_raw, norm = self._sample_raw(batch_size - k, beta, n_main)
@@ -683,19 +699,55 @@ class CompositeReplay(PrioritisedReplay):
         shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
 
-    def _weights(self, d_raw: np.ndarray, norm: np.ndarray, k: int) -> np.ndarray:
-        """IS weights ``[T, B]`` of a composite batch (the one place ``recent_weight`` is read)."""
-        T = d_raw.shape[0]
+    def _draw_per_run(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        """Runs with their own |T| = k_t: tree t's batch is its k_t newest slots, then B - k_t draws
+        from D (stratified into B - k_t segments). Layout ``[T, B]`` as with one |T|, boundary per row."""
+        assert self._k_tree is not None
+        kt = self._k_tree[:, None]  # [T, 1]
+        width = batch_size - int(kt.min())  # the widest D part
+        d_slots, d_raw, norm = self._sample_raw(width, beta, None, counts=batch_size - kt[:, 0])
+        j = np.arange(batch_size, dtype=np.int64)[None, :]
+        is_recent = j < kt  # [T, B]
+        d_at = np.clip(j - kt, 0, width - 1)  # D column of batch position j
+        slots = np.where(is_recent, (self._ptr - kt + j) % self.capacity, np.take_along_axis(d_slots, d_at, 1))
+        w = self._weights(np.take_along_axis(d_raw, d_at, 1), norm, d_valid=~is_recent)
+        shape = (self.num_runs, self.groups, batch_size)
+        return slots.reshape(shape), w.reshape(shape)
+
+    def _weights(
+        self, d_raw: np.ndarray, norm: np.ndarray, k: int = 0, d_valid: np.ndarray | None = None
+    ) -> np.ndarray:
+        """IS weights ``[T, B]`` of a composite batch (the one place ``recent_weight`` is read).
+
+        One |T|: ``d_raw [T, B - k]`` are D's raw weights, the k recent positions come first. Per-run
+        |T|: ``d_raw [T, B]`` with ``d_valid [T, B]`` marking D's positions; the others are recent."""
+        if d_valid is None:
+            T = d_raw.shape[0]
+
+            def place(rec: np.ndarray, d: np.ndarray) -> np.ndarray:
+                return np.concatenate([np.broadcast_to(rec, (T, k)), d], axis=1)
+
+            def mean(d: np.ndarray) -> np.ndarray:
+                return d.mean(axis=1, keepdims=True)
+        else:
+
+            def place(rec: np.ndarray, d: np.ndarray) -> np.ndarray:
+                return np.where(d_valid, d, np.broadcast_to(rec, d.shape))
+
+            def mean(d: np.ndarray) -> np.ndarray:
+                return (d * d_valid).sum(axis=1, keepdims=True) / d_valid.sum(axis=1, keepdims=True)
+
         if self.recent_weight == "joint":  # every j in B normalised together; T's raw weight is 1
-            return np.concatenate([np.ones((T, k)), d_raw], axis=1) / np.maximum(norm, 1.0)
+            return place(np.ones((1, 1)), d_raw) / np.maximum(norm, 1.0)
         d_w = d_raw / norm
         if self.recent_weight == "one":
-            return np.concatenate([np.ones((T, k)), d_w], axis=1)
-        return np.concatenate([np.broadcast_to(d_w.mean(axis=1, keepdims=True), (T, k)), d_w], axis=1)  # mean
+            return place(np.ones((1, 1)), d_w)
+        return place(mean(d_w), d_w)  # mean
 
     def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
         """As ``PrioritisedReplay.update_priorities`` for the D part ``[..., recent:]``; with ``staging`` the
-        recent part ``[..., :recent]`` sets the priorities its transitions will carry into D."""
+        recent part ``[..., :recent]`` sets the priorities its transitions will carry into D. With per-run
+        |T| the D part of tree t's row starts at its own k_t."""
         idx, td = self._check_priority_args(indices, td_abs)
         k = self.recent
         if idx.shape[-1] <= k:
@@ -703,6 +755,17 @@ class CompositeReplay(PrioritisedReplay):
                 f"update_priorities: composite batches are longer than recent={k} "
                 f"(the first {k} entries are the recent part), got B={idx.shape[-1]}"
             )
+        if self._k_tree is not None:
+            B = idx.shape[-1]
+            kt = self._k_tree[:, None]
+            width = B - int(kt.min())
+            # tree t's D entries, packed to the left; the rest repeat its first D entry (same slot and
+            # |δ|, so writing it twice changes nothing)
+            m = np.arange(width, dtype=np.int64)[None, :]
+            at = np.where(m < B - kt, kt + m, kt)
+            idx2, td2 = idx.reshape(self.num_trees, B), td.reshape(self.num_trees, B)
+            self._apply_priorities(np.take_along_axis(idx2, at, 1), np.take_along_axis(td2, at, 1))
+            return
         if self.staging:
             self.flush()
             p = self._priority(td[..., :k]).reshape(self.num_trees, k)  # oldest..newest of T
@@ -712,16 +775,16 @@ class CompositeReplay(PrioritisedReplay):
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["recent"] = self.recent
+        state["recent"] = self._recent_arg
         state["added"] = self._added
         state["stage_p"] = torch.from_numpy(self._stage_p.copy())
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if state.get("recent") != self.recent:
+        if state.get("recent") != self._recent_arg:
             raise ValueError(
                 f"load_state_dict: recent mismatch: checkpoint has {state.get('recent')!r}, "
-                f"this buffer has {self.recent!r}"
+                f"this buffer has {self._recent_arg!r}"
             )
         super().load_state_dict(state)
         self._added = int(state.get("added", self._size))

@@ -220,7 +220,9 @@ class SumTree:
         node -= base
         return node - self.n_leaves
 
-    def stratified_sample(self, k: int, rng: np.random.Generator, n_filled: int | np.ndarray) -> np.ndarray:
+    def stratified_sample(
+        self, k: int, rng: np.random.Generator, n_filled: int | np.ndarray, counts: np.ndarray | None = None
+    ) -> np.ndarray:
         """Draw ``k`` slots per tree with probability proportional to the leaves, stratified.
 
         Tree t's total is split into k equal segments and one mass is drawn uniformly in each
@@ -232,9 +234,12 @@ class SumTree:
             rng: the numpy generator to draw from.
             n_filled: filled slots per tree (int or ``[T]``); results are clamped below it, which
                 only matters when rounding pushes a mass past the last non-zero leaf.
+            counts: optional int ``[T]``, each in ``[1, k]``: tree t draws only ``counts[t]`` stratified
+                samples (its total split into ``counts[t]`` segments), in columns ``< counts[t]``; its
+                other columns repeat column 0. Still ``T * k`` uniforms are drawn. None = k for all.
 
         Returns:
-            ``[T, k]`` int64 slots, ascending within each row.
+            ``[T, k]`` int64 slots, ascending within each row (within its first ``counts[t]`` columns).
         """
         if k <= 0:
             raise ValueError(f"k must be > 0, got {k}")
@@ -242,8 +247,16 @@ class SumTree:
         if np.any(n_filled <= 0):
             raise ValueError("cannot sample from an empty tree (n_filled must be >= 1)")
         u = rng.random((self.num_trees, k))
-        segment = self._tree[:, 1] / k
-        mass = (np.arange(k)[None, :] + u) * segment[:, None]
+        if counts is None:
+            segment = self._tree[:, 1] / k
+            mass = (np.arange(k)[None, :] + u) * segment[:, None]
+        else:
+            counts = np.asarray(counts, dtype=np.int64)
+            if counts.shape != (self.num_trees,) or counts.min() < 1 or counts.max() > k:
+                raise ValueError(f"counts must be [num_trees={self.num_trees}] ints in [1, {k}], got {counts}")
+            segment = self._tree[:, 1] / counts
+            mass = (np.arange(k)[None, :] + u) * segment[:, None]
+            mass = np.where(np.arange(k)[None, :] < counts[:, None], mass, mass[:, :1])
         slots = self.find_prefixsum(mass)
         return np.minimum(slots, (n_filled - 1)[:, None])
 

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from macph.buffers.config import PER_RUN_FIELDS
 from macph.experiments import paper
-from macph.experiments.records import RunRecord, load_record
+from macph.experiments.records import RunRecord, load_record, split_per_run
 from macph.metrics import eval_points, stage_bounds
 from macph.metrics.intervals import Comparison, compare
 
@@ -52,6 +53,12 @@ def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.nda
 
 def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunRecord, dict[str, np.ndarray]]:
     rec = load_record(run_dir)
+    parts = split_per_run(rec)
+    if len(parts) > 1:
+        raise ValueError(
+            f"{run_dir} trained {len(parts)} configurations as one batched job (per-run values of "
+            f"{', '.join(k for k in PER_RUN_FIELDS if isinstance(rec.get(k), list))}); compare its report instead"
+        )
     return rec, record_scores(rec, window)
 
 

@@ -21,6 +21,9 @@ SIGMA0S = (0.1, 0.2, 0.3)
 """Figure 5: APSN initial std."""
 SIGMA_DESIRED = (0.05, 0.1, 0.2)
 """Figure 5: APSN desired action std."""
+GRID_POINTS_PER_JOB = 3
+"""Grid points of Figures 4 and 5 trained as the runs of one batched job (3 points x 5 runs = 15 runs, about
+8 GiB of replay in navigation, so two such jobs fit this machine side by side)."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,15 @@ class Job:
     """Dotted config overrides (e.g. ``{"learner.replay.recent": 64}``)."""
     change_points: tuple[int, ...] = ()
     """Change points at scale 1 (empty for standard scenarios)."""
+    grid: dict = field(default_factory=dict)
+    """Grid points trained together: dotted key -> one value per point (all the same length P). The job
+    then trains ``P x runs`` runs, point p's value repeated for its ``runs`` runs (a per-run list,
+    ``macph.buffers.config.PER_RUN_FIELDS``); reports split the record back into points."""
+
+    @property
+    def points(self) -> int:
+        """P, the grid points of this job (1 without a grid)."""
+        return len(next(iter(self.grid.values()))) if self.grid else 1
 
 
 @dataclass(frozen=True)
@@ -62,28 +74,30 @@ def _table(name: str, title: str, scenario: str, episodes: int, window: int, pre
     return Protocol(name, title, jobs, window)
 
 
+def _grid_jobs(scenario: str, episodes: int, names: dict[str, str], points: list[tuple]) -> list[Job]:
+    """Batched MACPH jobs over ``points`` (tuples of values of the keys of ``names``, in order),
+    :data:`GRID_POINTS_PER_JOB` per job; a job's name lists its values (``navigation-recent32+64+96``)."""
+    jobs = []
+    for start in range(0, len(points), GRID_POINTS_PER_JOB):
+        chunk = points[start : start + GRID_POINTS_PER_JOB]
+        grid = {key: tuple(p[i] for p in chunk) for i, key in enumerate(names)}
+        label = "-".join(f"{names[k]}{'+'.join(f'{v:g}' for v in dict.fromkeys(vals))}" for k, vals in grid.items())
+        jobs.append(Job(f"{scenario}-{label}", "macph", scenario, episodes, grid=grid))
+    return jobs
+
+
 def _fig4() -> Protocol:
     jobs = []
     for scenario, episodes in (("navigation", 60_000), ("communication", 30_000)):
-        for size in RECENT_SIZES:
-            jobs.append(Job(f"{scenario}-recent{size}", "macph", scenario, episodes, {"learner.replay.recent": size}))
+        jobs += _grid_jobs(scenario, episodes, {"learner.replay.recent": "recent"}, [(t,) for t in RECENT_SIZES])
     return Protocol("fig4", "Normalised reward over transition-buffer sizes |T| (MACPH)", tuple(jobs), 10)
 
 
 def _fig5() -> Protocol:
     jobs = []
+    names = {"learner.apsn.sigma0": "sigma0_", "learner.apsn.sigma_des": "sigmades_"}
     for scenario, episodes in (("navigation", 60_000), ("communication", 30_000)):
-        for s0 in SIGMA0S:
-            for sd in SIGMA_DESIRED:
-                jobs.append(
-                    Job(
-                        f"{scenario}-sigma0_{s0}-sigmades_{sd}",
-                        "macph",
-                        scenario,
-                        episodes,
-                        {"learner.apsn.sigma0": s0, "learner.apsn.sigma_des": sd},
-                    )
-                )
+        jobs += _grid_jobs(scenario, episodes, names, [(s0, sd) for s0 in SIGMA0S for sd in SIGMA_DESIRED])
     return Protocol("fig5", "Reward over APSN initial x desired std (MACPH)", tuple(jobs), 10)
 
 

@@ -65,8 +65,10 @@ __all__ = [
     "write_returns",
     "load_record",
     "find_records",
+    "split_per_run",
 ]
 
+from macph.buffers.config import PER_RUN_FIELDS  # noqa: E402 - fields that may hold one value per run
 from macph.rundir import CONFIG as CONFIG_FILE  # noqa: E402 - the run-directory format, one owner
 from macph.rundir import META as META_FILE  # noqa: E402
 from macph.rundir import RETURNS as RETURNS_FILE  # noqa: E402
@@ -309,3 +311,51 @@ def find_records(root: str | os.PathLike[str]) -> list[Path]:
     """All run directories (holding ``config.yaml`` and ``returns.npy``) at or below ``root``, sorted."""
     base = Path(root)
     return sorted(p.parent for p in base.rglob(CONFIG_FILE) if (p.parent / RETURNS_FILE).is_file())
+
+
+def split_per_run(record: RunRecord) -> list[RunRecord]:
+    """A batched job's record as one record per configuration.
+
+    A job may give some fields one value per run (:data:`macph.buffers.config.PER_RUN_FIELDS`: a list
+    as long as ``runs``, e.g. Figure 5's σ_0 × σ_des points trained as the runs of one job). The
+    record then splits into one :class:`RunRecord` per distinct combination of those values, in
+    order of first appearance, each holding its runs' rows of ``returns`` and the scalar values in
+    its config (``runs`` = its number of rows, ``run_indices`` = the rows it came from). A record
+    without per-run values is returned as it is, alone.
+    """
+    keys = [k for k in PER_RUN_FIELDS if isinstance(record.get(k), (list, tuple))]
+    if not keys:
+        return [record]
+    R = record.runs
+    values = {k: list(record.get(k)) for k in keys}
+    for k, v in values.items():
+        if len(v) != R:
+            raise ValueError(f"{record.path}: {k} gives {len(v)} per-run values for runs={R}")
+    points: dict[tuple, list[int]] = {}
+    for r in range(R):
+        points.setdefault(tuple(values[k][r] for k in keys), []).append(r)
+    parts = []
+    for point, rows in points.items():
+        cfg = _deep_copy(record.config)
+        for k, v in zip(keys, point):
+            node = cfg
+            *head, last = k.split(".")
+            for part in head:
+                node = node[part]
+            node[last] = v
+        cfg["runs"] = len(rows)
+        cfg["run_indices"] = rows
+        if cfg.get("seeds"):
+            cfg["seeds"] = [cfg["seeds"][r] for r in rows]
+        arr = np.ascontiguousarray(record.returns[rows])
+        arr.setflags(write=False)
+        parts.append(RunRecord(record.path, MappingProxyType(cfg), arr, record.meta))
+    return parts
+
+
+def _deep_copy(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _deep_copy(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_deep_copy(v) for v in value]
+    return value

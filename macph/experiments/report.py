@@ -34,7 +34,7 @@ import numpy as np
 
 from macph.experiments import paper, plots
 from macph.experiments.compare import run_scores
-from macph.experiments.records import RunRecord, load_record
+from macph.experiments.records import RunRecord, load_record, split_per_run
 from macph.metrics import (
     StageMetrics,
     converged_episode,
@@ -975,7 +975,7 @@ def write_report(
     Raises:
         ValueError: if a directory is not a valid run record, or no directories are given.
     """
-    records = [load_record(d) for d in record_dirs]
+    records = [part for d in record_dirs for part in split_per_run(load_record(d))]  # batched grids: one per point
     if not records:
         raise ValueError("write_report needs at least one run directory")
     out = Path(out_dir)

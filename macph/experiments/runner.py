@@ -45,13 +45,15 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
     episodes = max(2, round(job.episodes * scale))
     eval_every = max(1, round(protocol.eval_every * scale))
     over = {
-        "runs": runs,
+        "runs": runs * job.points,
         "episodes": episodes,
         "eval_every": eval_every,
         "seed": seed,
         "greedy_eval_episodes": GREEDY_EVAL_EPISODES,
         **job.overrides,
     }
+    for key, values in job.grid.items():  # a batched grid: point p's value for its runs, point-major
+        over[key] = [v for v in values for _ in range(runs)]
     over["checkpoint_every"] = max(eval_every, min(1000, episodes // 10 or 1))
     if job.change_points:
         cps = []

@@ -39,10 +39,12 @@ def _fail(cls: str, name: str, value: Any, rule: str) -> None:
 class ApsnConfig:
     """Adaptive parameter-space noise (paper Section 4.2, Eqs. 11-14; Plappert et al. 2018)."""
 
-    sigma0: float = 0.2
-    """Initial std σ_0 of the Gaussian added to every actor weight and bias (paper's best, Figure 5)."""
-    sigma_des: float = 0.1
-    """Desired action-space distance σ_des: σ grows while the RMS distance d ≤ σ_des, else shrinks (Eq. 14)."""
+    sigma0: float | tuple[float, ...] = 0.2
+    """Initial std σ_0 of the Gaussian added to every actor weight and bias (paper's best, Figure 5).
+    A list gives one σ_0 per run (as long as ``runs``: Figure 5's grid points as one batched job)."""
+    sigma_des: float | tuple[float, ...] = 0.1
+    """Desired action-space distance σ_des: σ grows while the RMS distance d ≤ σ_des, else shrinks (Eq. 14).
+    A list gives one σ_des per run, as for ``sigma0``."""
     alpha: float = 1.01
     """Adaptation factor α_a > 1: σ ← α_a·σ or σ/α_a once per update (Eq. 14)."""
     sample: bool = True
@@ -58,10 +60,13 @@ class ApsnConfig:
     perturbed alike (Plappert et al.'s advice for parameter noise, R6); False = MADDPG's actor."""
 
     def __post_init__(self) -> None:
-        if not self.sigma0 > 0:
-            _fail("ApsnConfig", "sigma0", self.sigma0, "> 0")
-        if not self.sigma_des > 0:
-            _fail("ApsnConfig", "sigma_des", self.sigma_des, "> 0")
+        for name in ("sigma0", "sigma_des"):
+            value = getattr(self, name)
+            if isinstance(value, (tuple, list)):  # one value per run
+                if not value or not all(not isinstance(v, bool) and 0 < v < float("inf") for v in value):
+                    _fail("ApsnConfig", name, value, "a non-empty list of finite numbers > 0 (one per run)")
+            elif isinstance(value, bool) or not 0 < value < float("inf"):
+                _fail("ApsnConfig", name, value, "> 0")
         if not 1 < self.alpha < float("inf"):
             _fail("ApsnConfig", "alpha", self.alpha, "> 1 and finite")
         if not isinstance(self.sample, bool):
@@ -186,7 +191,7 @@ class LearnerConfig:
         kind = getattr(self.replay, "kind", None)
         if kind == "composite":
             recent = self.replay.recent
-            if not recent < self.batch_size:
+            if not self.replay.recent_max < self.batch_size:
                 raise ValueError(
                     f"LearnerConfig.replay.recent must be < batch_size ({self.batch_size}) for composite "
                     f"replay (the batch is all |T| recent transitions plus |B| - |T| prioritised ones), got {recent!r}"

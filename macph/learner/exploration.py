@@ -14,6 +14,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from macph.buffers.config import per_run
 from macph.learner.config import ApsnConfig, LearnerConfig
 from macph.learner.losses import gumbel_softmax, head_softmax
 from macph.learner.networks import mlp_forward
@@ -91,7 +92,9 @@ class ParamNoiseExploration:
         self.R, self.N = num_runs, n_agents
         self.gen = generator
         self.cfg = cfg
-        self.sigma = torch.full((num_runs, n_agents), float(cfg.sigma0))
+        # σ_0 and σ_des may be per run (ApsnConfig): [R, 1] columns broadcast over the run's groups
+        sigma0 = torch.tensor(per_run(cfg.sigma0, num_runs, "learner.apsn.sigma0"), dtype=torch.float32)
+        self.sigma = sigma0.reshape(num_runs, 1).repeat(1, n_agents)
         self.last_distance = torch.zeros(num_runs, n_agents)
         self.perturbed: list[Tensor] = [torch.empty_like(p, requires_grad=False) for p in actor_params]
         self.reset_noise(actor_params)
@@ -145,7 +148,8 @@ class ParamNoiseExploration:
         """Measure ``d`` and move σ one step (Eq. 14); returns ``{"sigma", "apsn_distance"}`` ``[R, N]``."""
         d = self.distance(params, obs, clean_logits)
         a = self.cfg.alpha
-        factor = torch.where(d <= self.cfg.sigma_des, torch.tensor(a), torch.tensor(1.0 / a))
+        des = torch.tensor(per_run(self.cfg.sigma_des, self.R, "learner.apsn.sigma_des"), dtype=torch.float32)
+        factor = torch.where(d <= des.reshape(self.R, 1), torch.tensor(a), torch.tensor(1.0 / a))  # [R, 1] per run
         # A non-finite d (a diverged run) leaves that run's σ unchanged rather than spreading NaN.
         factor = torch.where(torch.isfinite(d), factor, torch.tensor(1.0))
         self.sigma.mul_(factor)

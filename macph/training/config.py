@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 import yaml
 
+from macph.buffers.config import PER_RUN_FIELDS
 from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
 from macph.envs.external import EXTERNAL, check_reference
 from macph.envs.schedule import PAPER_CHANGE_POINTS  # the one definition, in the lowest layer that needs it
@@ -127,6 +128,18 @@ class TrainConfig:
                 f"learning_starts ({self.learning_start_transitions}) must be >= learner.batch_size "
                 f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
             )
+        self._check_per_run()
+
+    def _check_per_run(self) -> None:
+        """A per-run value (a list, :data:`PER_RUN_FIELDS`) gives exactly one value per run."""
+        for key in PER_RUN_FIELDS:
+            node: object = self
+            for part in key.split("."):
+                node = getattr(node, part)
+            if isinstance(node, (tuple, list)) and len(node) != self.runs:
+                raise ConfigError(
+                    f"{key} gives {len(node)} per-run values for runs = {self.runs}; give one value or {self.runs}"
+                )
 
     def _check_external(self) -> None:
         """``env``, ``env_kwargs`` and ``reward`` (a third-party env, :mod:`macph.envs.external`): ``env``

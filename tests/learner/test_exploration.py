@@ -197,3 +197,21 @@ def test_layer_norm_actor_normalises_every_hidden_layer():
     assert not np.allclose(plain.act(obs, explore=False), out.numpy(), atol=1e-3)
     stats = L.update(FakeBuffer(random_batch(NAV, 1, 16)), 0.4)  # the update runs through LayerNorm too
     assert bool(stats["finite"].all())
+
+
+def test_per_run_sigma0_and_sigma_des_are_each_runs_own(spec):
+    # run 0: σ_0 0.1 and σ_des huge (d <= σ_des: σ grows); run 1: σ_0 0.3 and σ_des tiny (σ shrinks)
+    L = Learner(make_preset("map", apsn={"sigma0": (0.1, 0.3), "sigma_des": (10.0, 1e-9)}), spec, 2, 0)
+    N = spec.n_agents
+    assert torch.equal(L.exploration.sigma, torch.tensor([[0.1] * N, [0.3] * N]))
+    obs = torch.randn(2 * N, 16, spec.obs_dim)
+    out = L.exploration.adapt(L.actor, obs)
+    expected = torch.tensor([[0.1 * 1.01] * N, [0.3 / 1.01] * N])
+    assert torch.allclose(out["sigma"], expected)
+
+
+def test_per_run_sigma_must_give_one_value_per_run(spec):
+    with pytest.raises(ValueError, match="3 per-run values for 2 runs"):
+        Learner(make_preset("map", apsn={"sigma0": (0.1, 0.2, 0.3)}), spec, 2, 0)
+    with pytest.raises(ValueError, match="one per run"):
+        make_preset("map", apsn={"sigma_des": (0.1, -1.0)})
