@@ -74,11 +74,12 @@ class ReplayBuffer(ABC):
     """The contract every replay buffer meets (``docs/CONTRACTS.md``, buffers -> learner).
 
     Args:
+        cfg: the replay settings (validated by ``ReplayConfig`` itself; ``cfg.kind`` must be this class's
+            ``kind``): capacity, transitions kept per run (FIFO ring), and the PER / CERB constants.
         num_runs: R, independent runs stored side by side.
         n_agents: N agents per run.
         obs_dim: observation size per agent.
         act_dim: action size per agent.
-        capacity: transitions kept per run (FIFO ring).
         seed: seeds this buffer's sampling generator (see the module docstring).
         groups: sampling groups per run: ``n_agents`` (the default: every agent draws its own batch)
             or 1 (one batch per run shared by all agents; see the module docstring).
@@ -88,20 +89,26 @@ class ReplayBuffer(ABC):
 
     def __init__(
         self,
+        cfg: ReplayConfig,
         num_runs: int,
         n_agents: int,
         obs_dim: int,
         act_dim: int,
-        capacity: int,
         seed: int,
         groups: int | None = None,
     ) -> None:
+        if not isinstance(cfg, ReplayConfig):
+            raise TypeError(f"{type(self).__name__} takes a ReplayConfig first, got {cfg!r}")
+        if cfg.kind != self.kind:
+            raise ValueError(
+                f"{type(self).__name__} needs replay.kind={self.kind!r}, got {cfg.kind!r} (see make_buffer)"
+            )
+        self.cfg = cfg
         for name, value in (
             ("num_runs", num_runs),
             ("n_agents", n_agents),
             ("obs_dim", obs_dim),
             ("act_dim", act_dim),
-            ("capacity", capacity),
         ):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
@@ -113,7 +120,7 @@ class ReplayBuffer(ABC):
             raise ValueError(f"groups must be 1 or n_agents ({self.n_agents}), got {groups!r}")
         self.groups = int(groups)
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
-        self.capacity = int(capacity)
+        self.capacity = int(cfg.capacity)
         self.seed = int(seed)
 
         R, N, od, ad = self.num_runs, self.n_agents, self.obs_dim, self.act_dim
@@ -345,42 +352,27 @@ class PrioritisedReplay(ReplayBuffer):
     costs no tree work per environment step, and the result is the same because ``max_p`` only
     changes inside ``update_priorities``, which flushes first.
 
-    Args:
-        alpha: priority exponent; eps: added to |TD error|. Others as ``ReplayBuffer``.
+    Reads ``cfg.alpha`` (priority exponent), ``cfg.eps`` (added to |TD error|), ``cfg.weight_norm``,
+    ``cfg.priority_clip`` and ``cfg.new_priority``; arguments as ``ReplayBuffer``.
     """
 
     kind = "prioritised"
 
     def __init__(
         self,
+        cfg: ReplayConfig,
         num_runs: int,
         n_agents: int,
         obs_dim: int,
         act_dim: int,
-        capacity: int,
         seed: int,
-        alpha: float = 0.6,
-        eps: float = 1e-6,
         groups: int | None = None,
-        weight_norm: str = "batch",
-        priority_clip: float = 0.0,
-        new_priority: str = "running_max",
     ) -> None:
-        super().__init__(num_runs, n_agents, obs_dim, act_dim, capacity, seed, groups)
-        if weight_norm not in ("batch", "buffer"):
-            raise ValueError(f"weight_norm must be 'batch' or 'buffer', got {weight_norm!r}")
-        if not 0 <= priority_clip < float("inf"):
-            raise ValueError(f"priority_clip must be a finite number >= 0, got {priority_clip}")
-        if new_priority not in ("running_max", "tree_max"):
-            raise ValueError(f"new_priority must be 'running_max' or 'tree_max', got {new_priority!r}")
-        self.weight_norm = weight_norm
-        self.priority_clip = float(priority_clip)
-        self.new_priority = new_priority
-        if not alpha >= 0:
-            raise ValueError(f"alpha must be >= 0, got {alpha}")
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self.alpha, self.eps = float(alpha), float(eps)
+        super().__init__(cfg, num_runs, n_agents, obs_dim, act_dim, seed, groups)
+        self.weight_norm = cfg.weight_norm
+        self.priority_clip = float(cfg.priority_clip)
+        self.new_priority = cfg.new_priority
+        self.alpha, self.eps = float(cfg.alpha), float(cfg.eps)
         self.num_trees = self.num_runs * self.groups
         self.tree = SumTree(self.num_trees, self.capacity)
         """The T = R * L sum-trees (row r * L + i), leaves p^alpha. Read it after ``flush()``."""
@@ -571,65 +563,34 @@ class CompositeReplay(PrioritisedReplay):
     there are always ``recent`` transitions to fill T; before that ``sample`` raises (the learner only
     starts after 25,600).
 
-    Args:
-        recent: |T|; recent_weight, staging: as above. Others as ``PrioritisedReplay``.
+    Reads ``cfg.recent`` (|T|, one value or one per run), ``cfg.recent_weight`` and ``cfg.staging`` besides
+    ``PrioritisedReplay``'s settings; arguments as ``ReplayBuffer``.
     """
 
     kind = "composite"
 
     def __init__(
         self,
+        cfg: ReplayConfig,
         num_runs: int,
         n_agents: int,
         obs_dim: int,
         act_dim: int,
-        capacity: int,
         seed: int,
-        recent: int | tuple[int, ...] | list[int] = 128,
-        alpha: float = 0.6,
-        eps: float = 1e-6,
         groups: int | None = None,
-        weight_norm: str = "batch",
-        priority_clip: float = 0.0,
-        new_priority: str = "running_max",
-        recent_weight: str = "joint",
-        staging: bool = False,
     ) -> None:
-        super().__init__(
-            num_runs,
-            n_agents,
-            obs_dim,
-            act_dim,
-            capacity,
-            seed,
-            alpha=alpha,
-            eps=eps,
-            groups=groups,
-            weight_norm=weight_norm,
-            priority_clip=priority_clip,
-            new_priority=new_priority,
-        )
-        ks = tuple(recent) if isinstance(recent, (tuple, list, np.ndarray)) else (recent,) * self.num_runs
+        super().__init__(cfg, num_runs, n_agents, obs_dim, act_dim, seed, groups)
+        recent = cfg.recent
+        ks = cfg.recent_values if isinstance(recent, (tuple, list)) else (recent,) * self.num_runs
         if len(ks) != self.num_runs:
-            raise ValueError(f"recent gives {len(ks)} per-run values for {self.num_runs} runs")
-        for k in ks:
-            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k <= 0:
-                raise ValueError(f"recent must be a positive int (or one per run), got {recent!r}")
-            if k >= self.capacity:
-                raise ValueError(f"recent must be < capacity, got recent={recent}, capacity={self.capacity}")
-        if staging and len(set(ks)) > 1:
-            raise ValueError(f"staging takes one recent for every run, got {list(ks)}")
-        if recent_weight not in ("joint", "one", "mean"):
-            raise ValueError(f"recent_weight must be one of joint, one, mean, got {recent_weight!r}")
-        if not isinstance(staging, (bool, np.bool_)):
-            raise ValueError(f"staging must be a bool, got {staging!r}")
+            raise ValueError(f"replay.recent gives {len(ks)} per-run values for {self.num_runs} runs")
         self.recent = max(int(k) for k in ks)
         """|T| (the largest, when runs have their own)."""
-        self._recent_arg = [int(k) for k in ks] if isinstance(recent, (tuple, list, np.ndarray)) else int(recent)
+        self._recent_arg = [int(k) for k in ks] if isinstance(recent, (tuple, list)) else int(recent)
         # per-run |T|: the recent part of tree t's batch is its first k_t entries; None = one |T| for all
         self._k_tree = np.repeat(np.asarray(ks, dtype=np.int64), self.groups) if len(set(ks)) > 1 else None  # [T]
-        self.recent_weight = recent_weight
-        self.staging = bool(staging)
+        self.recent_weight = cfg.recent_weight
+        self.staging = bool(cfg.staging)
         self._zero_leaves = self.staging
         self._added = 0  # transitions ever added per run (staging: the FIFO order of T)
         # staging: the priority (before alpha) each transition in T will carry into D, by add order
@@ -799,26 +760,11 @@ def make_buffer(
 
     ``groups``: sampling groups per run (``LearnerConfig.agent_groups``; default ``n_agents``).
     """
-    common: dict[str, Any] = dict(
-        num_runs=num_runs,
-        n_agents=n_agents,
-        obs_dim=obs_dim,
-        act_dim=act_dim,
-        capacity=cfg.capacity,
-        seed=seed,
-        groups=groups,
-    )
-    if cfg.kind == "uniform":
-        return UniformReplay(**common)
-    per: dict[str, Any] = dict(
-        alpha=cfg.alpha,
-        eps=cfg.eps,
-        weight_norm=cfg.weight_norm,
-        priority_clip=cfg.priority_clip,
-        new_priority=cfg.new_priority,
-    )
-    if cfg.kind == "prioritised":
-        return PrioritisedReplay(**common, **per)
-    if cfg.kind == "composite":
-        return CompositeReplay(**common, **per, recent=cfg.recent, recent_weight=cfg.recent_weight, staging=cfg.staging)
-    raise ValueError(f"replay.kind must be one of uniform, prioritised, composite, got {cfg.kind!r}")
+    classes: dict[str, type[ReplayBuffer]] = {
+        "uniform": UniformReplay,
+        "prioritised": PrioritisedReplay,
+        "composite": CompositeReplay,
+    }
+    if cfg.kind not in classes:
+        raise ValueError(f"replay.kind must be one of uniform, prioritised, composite, got {cfg.kind!r}")
+    return classes[cfg.kind](cfg, num_runs, n_agents, obs_dim, act_dim, seed, groups)

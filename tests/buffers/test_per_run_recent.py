@@ -111,8 +111,8 @@ def test_bad_per_run_recent_is_refused() -> None:
 
     with pytest.raises(ValueError, match="3 per-run values for 2 runs"):
         make_buffer(ReplayConfig(kind="composite", capacity=32, recent=(2, 3, 4)), 2, 1, OD, AD, 0)
-    with pytest.raises(ValueError, match="positive int"):
-        CompositeReplay(2, 1, OD, AD, 32, 0, recent=(2, 0))
+    with pytest.raises(ValueError, match="3 per-run values for 2 runs"):
+        CompositeReplay(ReplayConfig(kind="composite", capacity=32, recent=(2, 3, 4)), 2, 1, OD, AD, 0)
     with pytest.raises(ValueError, match="must be > 0"):
         ReplayConfig(kind="composite", recent=(2, 0))
 

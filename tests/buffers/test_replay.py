@@ -118,7 +118,7 @@ def test_fifo_wraparound_overwrites_oldest() -> None:
 def test_priorities_is_weights_hand_computed() -> None:
     """p = |td| + eps = [1, 4, 9, 16]; alpha 0.5 -> leaves [1, 2, 3, 4], total 10, P = [.1 .2 .3 .4];
     w = (4 P)^-beta / max over the batch."""
-    buf = PrioritisedReplay(1, 1, OBS, ACT, capacity=4, seed=0, alpha=0.5, eps=0.5)
+    buf = PrioritisedReplay(ReplayConfig(kind="prioritised", capacity=4, alpha=0.5, eps=0.5), 1, 1, OBS, ACT, seed=0)
     fill(buf, 4)
     np.testing.assert_array_equal(buf.max_priority, [[1.0]])
     buf.update_priorities(np.array([[[0, 1, 2, 3]]]), np.array([[[0.5, -3.5, 8.5, 15.5]]]))  # abs taken
@@ -150,7 +150,7 @@ def test_priorities_is_weights_hand_computed() -> None:
 
 def test_new_and_overwritten_slots_get_running_max_per_tree() -> None:
     alpha = 0.6
-    buf = PrioritisedReplay(1, 2, OBS, ACT, capacity=4, seed=0, alpha=alpha, eps=1e-6)
+    buf = PrioritisedReplay(ReplayConfig(kind="prioritised", capacity=4, alpha=alpha, eps=1e-6), 1, 2, OBS, ACT, seed=0)
     fill(buf, 4)
     buf.flush()
     np.testing.assert_array_equal(buf.tree.leaves(), np.ones((2, 4)))  # max starts at 1.0
@@ -243,8 +243,10 @@ def test_composite_validation_and_early_sampling() -> None:
     with pytest.raises(ValueError, match=r"batch_size > recent \(\|T\| = 8\)"):
         buf.sample(8, 0.4)
     assert buf.sample(9, 0.4).indices.shape == (2, 3, 9)
-    with pytest.raises(ValueError, match="recent must be < capacity"):
-        CompositeReplay(1, 1, 2, 2, capacity=8, seed=0, recent=8)
+    with pytest.raises(ValueError, match="recent must be < replay.capacity"):
+        ReplayConfig(kind="composite", capacity=8, recent=8)
+    with pytest.raises(ValueError, match="CompositeReplay needs replay.kind='composite'"):
+        CompositeReplay(ReplayConfig(kind="prioritised"), 1, 1, 2, 2, seed=0)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -16,7 +16,9 @@ EPS = 1e-6
 
 
 def _per(R=1, N=1, capacity=4, alpha=0.5, **kw):
-    return PrioritisedReplay(R, N, OBS, ACT, capacity, seed=0, alpha=alpha, eps=EPS, **kw)
+    return PrioritisedReplay(
+        ReplayConfig(kind="prioritised", capacity=capacity, alpha=alpha, eps=EPS, **kw), R, N, OBS, ACT, seed=0
+    )
 
 
 def test_is_weights_hand_computed():
@@ -68,7 +70,9 @@ def test_sum_tree_total_matches_leaves_after_many_updates():
 
 def test_cerb_batch_is_all_recent_then_prioritised_and_recent_priorities_untouched():
     R, N, cap, k, Bsz = 2, 3, 20, 5, 12
-    buf = CompositeReplay(R, N, OBS, ACT, cap, seed=0, recent=k, alpha=0.6, eps=EPS)
+    buf = CompositeReplay(
+        ReplayConfig(kind="composite", capacity=cap, recent=k, alpha=0.6, eps=EPS), R, N, OBS, ACT, seed=0
+    )
     fill(buf, 27)  # wraps: slots 0..6 hold steps 20..26, the newest 5 are slots 2..6
     b = buf.sample(Bsz, 0.4)
     idx, w = b.indices.numpy(), b.weights.numpy()

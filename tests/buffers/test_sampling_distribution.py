@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from macph.buffers import CompositeReplay, PrioritisedReplay, SumTree
+from macph.buffers import CompositeReplay, PrioritisedReplay, ReplayConfig, SumTree
 
 from ._helpers import ACT, OBS, chi2_critical, chi_square, fill
 
@@ -38,7 +38,7 @@ def test_sumtree_unstratified_frequencies() -> None:
 
 def test_prioritised_replay_frequencies_match_p_alpha() -> None:
     R, N, C, alpha = 2, 2, 12, 0.7
-    buf = PrioritisedReplay(R, N, OBS, ACT, capacity=C, seed=1, alpha=alpha, eps=1e-6)
+    buf = PrioritisedReplay(ReplayConfig(kind="prioritised", capacity=C, alpha=alpha, eps=1e-6), R, N, OBS, ACT, seed=1)
     fill(buf, C)
     rng = np.random.default_rng(5)
     td = rng.uniform(0.0, 3.0, (R, N, C))  # a different distribution for every (run, agent)
@@ -59,7 +59,9 @@ def test_prioritised_replay_frequencies_match_p_alpha() -> None:
 
 def test_composite_d_part_frequencies() -> None:
     R, N, C, k, alpha = 1, 2, 16, 4, 0.6
-    buf = CompositeReplay(R, N, OBS, ACT, capacity=C, seed=2, recent=k, alpha=alpha, eps=1e-6)
+    buf = CompositeReplay(
+        ReplayConfig(kind="composite", capacity=C, recent=k, alpha=alpha, eps=1e-6), R, N, OBS, ACT, seed=2
+    )
     fill(buf, C)
     td = np.stack([np.linspace(0.1, 2.0, C), np.linspace(2.0, 0.1, C)])[None]  # [1, 2, C]
     idx = np.broadcast_to(np.arange(C), (R, N, C)).copy()
