@@ -123,14 +123,20 @@ def env_reference(env: str | Callable[..., Any]) -> str:
     return ref
 
 
+def _is_aec_env(env: Any) -> bool:
+    return hasattr(env, "agent_iter") or hasattr(env, "last")
+
+
 def _is_parallel_env(env: Any) -> bool:
+    """A PettingZoo ParallelEnv (or a wrapper of one that does not subclass it: duck-typed, not an AEC env)."""
     try:
         from pettingzoo.utils.env import ParallelEnv
     except ImportError:  # pragma: no cover - pettingzoo is a dependency
-        ParallelEnv = ()  # noqa: N806
-    if ParallelEnv and isinstance(env, ParallelEnv):
+        ParallelEnv = None  # noqa: N806
+    if ParallelEnv is not None and isinstance(env, ParallelEnv):
         return True
-    return all(hasattr(env, a) for a in ("possible_agents", "reset", "step", "observation_space", "action_space"))
+    needed = ("possible_agents", "reset", "step", "observation_space", "action_space")
+    return not _is_aec_env(env) and all(hasattr(env, a) for a in needed)
 
 
 def _build(ref: str, factory: Callable[..., Any], kwargs: Mapping[str, Any]) -> Any:
@@ -142,7 +148,7 @@ def _build(ref: str, factory: Callable[..., Any], kwargs: Mapping[str, Any]) -> 
     if not _is_parallel_env(env):
         what = type(env).__name__
         hint = ""
-        if hasattr(env, "agent_iter") or hasattr(env, "last"):
+        if _is_aec_env(env):
             hint = " (an AEC env: pass its parallel_env, or wrap it with pettingzoo.utils.conversions.aec_to_parallel)"
         raise ConfigError(f"env {ref} returned a {what}, not a PettingZoo ParallelEnv{hint}")
     return env

@@ -35,6 +35,7 @@ from macph.envs import make_vec_env
 from macph.envs.external import ExternalVecEnv
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
+from macph.learner.learner import action_mask
 from macph.provenance import environment
 from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
     DONE,
@@ -131,6 +132,8 @@ class Trainer:
         # a third-party env is built (and its spaces checked) before anything is created: its sizes
         # are only known from it. Then refuse what cannot fit, before anything is created.
         external = make_env(cfg, log=self.log) if cfg.env is not None else None
+        if external is not None:  # padded actions and a shared actor: refused here, not in the learner
+            action_mask(external.spec, cfg.runs, cfg.learner.agent_groups(external.spec.n_agents))
         check_memory(cfg, None if external is None else external.spec)
         torch.set_num_threads(cfg.threads)
         self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
