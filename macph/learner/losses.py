@@ -13,6 +13,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
+from macph.learner.kernels import softmax_last
+
 __all__ = [
     "huber",
     "mse",
@@ -79,38 +81,12 @@ def _split_heads(x: Tensor, heads: Sequence[int]) -> Sequence[Tensor]:
     return torch.split(x, list(heads), dim=-1)
 
 
-_SMALL = 4096  # elements below which one torch.softmax call beats the hand-written kernel sequence
-
-
-def _softmax_last(x: Tensor, scale: Tensor | None = None) -> Tensor:
-    """``softmax(x)`` over the last axis, optionally of ``x − log(scale)`` (i.e. ``∝ exp(x) / scale``).
-
-    Hand-written because ``torch.softmax`` over a tiny last axis (5 or 10 actions) is several times
-    slower on CPU than these few vectorised ops. The max is detached: softmax is shift invariant, so
-    its gradient through the max is exactly zero and need not be computed. In-place ops are used only
-    when no gradient is needed. Small inputs (acting: a few rows) use ``torch.softmax``, one kernel
-    launch, since there per-op overhead, not arithmetic, is the cost.
-    """
-    if x.numel() <= _SMALL:
-        return torch.softmax(x if scale is None else x - torch.log(scale), dim=-1)
-    m = x.detach().amax(dim=-1, keepdim=True)
-    if x.requires_grad:
-        e = torch.exp(x - m)
-        if scale is not None:
-            e = e / scale
-        return e / e.sum(dim=-1, keepdim=True)
-    e = torch.sub(x, m).exp_()
-    if scale is not None:
-        e.div_(scale)
-    return e.div_(e.sum(dim=-1, keepdim=True))
-
-
 def head_softmax(logits: Tensor, heads: Sequence[int]) -> Tensor:
     """Softmax over each action head separately (the original's ``mode()``), same shape as ``logits``."""
     parts = _split_heads(logits, heads)
     if len(parts) == 1:
-        return _softmax_last(logits)
-    return torch.cat([_softmax_last(p) for p in parts], dim=-1)
+        return softmax_last(logits)
+    return torch.cat([softmax_last(p) for p in parts], dim=-1)
 
 
 def gumbel_softmax(logits: Tensor, heads: Sequence[int], u: Tensor) -> Tensor:
@@ -126,10 +102,10 @@ def gumbel_softmax(logits: Tensor, heads: Sequence[int], u: Tensor) -> Tensor:
     e = torch.log(u).neg_()  # −log u ~ Exp(1); no gradient flows into u
     if len(heads) == 1:
         _split_heads(logits, heads)
-        return _softmax_last(logits, e)
+        return softmax_last(logits, e)
     parts = _split_heads(logits, heads)
     scales = torch.split(e, list(heads), dim=-1)
-    return torch.cat([_softmax_last(p, s) for p, s in zip(parts, scales)], dim=-1)
+    return torch.cat([softmax_last(p, s) for p, s in zip(parts, scales)], dim=-1)
 
 
 def add_target_noise(a: Tensor, std: float, clip: float, generator: torch.Generator | None = None) -> Tensor:
