@@ -188,8 +188,9 @@ class LearnerConfig:
             _fail(c, "critic_loss", self.critic_loss, "'mse' or 'huber'")
         if not self.huber_delta > 0:
             _fail(c, "huber_delta", self.huber_delta, "> 0")
-        kind = getattr(self.replay, "kind", None)
-        if kind == "composite":
+        if not isinstance(self.replay, ReplayConfig):
+            _fail(c, "replay", self.replay, "a ReplayConfig")
+        if self.replay.kind == "composite":
             recent = self.replay.recent
             if not self.replay.recent_max < self.batch_size:
                 raise ValueError(

@@ -64,7 +64,7 @@ from macph.buffers.batch import Batch
 from macph.learner.config import LearnerConfig
 from macph.learner.exploration import make_exploration
 from macph.learner.losses import add_target_noise, critic_loss, gumbel_softmax, head_softmax
-from macph.learner.networks import init_mlp, layer_sizes, mlp_forward, run_generators
+from macph.learner.networks import derived_seed, init_mlp, layer_sizes, mlp_forward, run_generators
 from macph.spec import EnvSpec
 
 __all__ = [
@@ -278,11 +278,6 @@ def action_mask(spec: EnvSpec, num_runs: int, groups: int) -> Tensor | None:
     return rows.unsqueeze(1).repeat(num_runs, 1, 1)  # groups (r, l), row-major
 
 
-def _seed_of(seed: int, *key: int) -> int:
-    s = np.random.SeedSequence(entropy=seed, spawn_key=key).generate_state(2, dtype=np.uint32)
-    return int(s[0]) << 32 | int(s[1])
-
-
 class Learner:
     """MADDPG-family learner for R independent runs × N agents, batched (see the module docstring).
 
@@ -347,7 +342,7 @@ class Learner:
             self.opt_critic = torch.optim.Adam(self.critic, foreach=True, **adam)
 
         self.gen = torch.Generator()
-        self.gen.manual_seed(_seed_of(self.seed, 1 << 20))
+        self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
         self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor)
         self.n_updates = 0
         self.n_actor_updates = 0

@@ -21,7 +21,7 @@ from torch import Tensor
 
 from macph.learner.kernels import ACTIVATIONS, mlp_forward_fast, mlp_forward_layer_norm, mlp_forward_mixed
 
-__all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators"]
+__all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators", "derived_seed"]
 
 Params = list[Tensor]
 """Flat parameter list ``[W_0, b_0, W_1, b_1, ...]``, each with a leading group axis."""
@@ -32,16 +32,22 @@ def layer_sizes(in_dim: int, out_dim: int, hidden: int = 64, n_layers: int = 2) 
     return [in_dim] + [hidden] * n_layers + [out_dim]
 
 
+def derived_seed(seed: int, *key: int) -> int:
+    """A 64-bit torch seed for the stream ``key`` of ``seed`` (numpy's SeedSequence with ``spawn_key=key``):
+    the one seed derivation of the learner."""
+    s = np.random.SeedSequence(entropy=seed, spawn_key=key).generate_state(2, dtype=np.uint32)
+    return int(s[0]) << 32 | int(s[1])
+
+
 def run_generators(seed: int, num_runs: int, stream: int) -> list[torch.Generator]:
-    """One torch generator per run, derived from ``(seed, run, stream)`` with numpy's SeedSequence.
+    """One torch generator per run, seeded with ``derived_seed(seed, run, stream)``.
 
     Run r's initial networks then depend only on ``(seed, r)``, not on how many runs share the batch.
     """
     gens = []
     for r in range(num_runs):
-        s = np.random.SeedSequence(entropy=seed, spawn_key=(r, stream)).generate_state(2, dtype=np.uint32)
         g = torch.Generator()
-        g.manual_seed(int(s[0]) << 32 | int(s[1]))
+        g.manual_seed(derived_seed(seed, r, stream))
         gens.append(g)
     return gens
 
