@@ -182,3 +182,33 @@ def test_render_draws_the_env_s_own_frames(tmp_path, tiny) -> None:
     )
     with pytest.raises(ConfigError, match="render_mode"):
         render_run(out3, tmp_path / "gif3")
+
+
+def random_spread_return(episodes: int = 200, seed: int = 123) -> float:
+    """Mean team return on simple_spread of uniformly random actions (arg-max of Gumbel samples of zero logits)."""
+    from macph.envs.external import ExternalVecEnv
+
+    env = ExternalVecEnv(SPREAD, episodes, seed)
+    rng = np.random.default_rng(seed)
+    env.reset(0)
+    total = np.zeros(episodes)
+    for _ in range(env.episode_length):
+        g = -np.log(-np.log(rng.random((episodes, env.n_agents, env.act_dim))))
+        _, rew, _ = env.step((np.exp(g) / np.exp(g).sum(-1, keepdims=True)).astype(np.float32))
+        total += rew.mean(axis=1)
+    return float(total.mean())
+
+
+@pytest.mark.slow
+def test_maddpg_learns_simple_spread_beyond_a_random_policy(tmp_path) -> None:
+    """3,000 episodes of 2 runs (batch 256, an update every 25 steps, learning after 100 episodes),
+    about 2 minutes on one core: random play scores about -27, the trained policies about -18."""
+    baseline = random_spread_return()
+    over = {"runs": 2, "episodes": 3000, "eval_every": 250, "tensorboard": False}
+    over.update({"learner.batch_size": 256, "update_every": 25, "learning_starts": 2560})
+    status, out = run_training("maddpg", env=SPREAD, overrides=over, out=tmp_path / "spread", progress=False)
+    assert status == "done"
+    returns = load_record(out).returns
+    first, last = returns[:, :250].mean(), returns[:, -500:].mean(axis=1)
+    assert (last > baseline + 5).all(), (last, baseline, first)
+    assert (last > first + 5).all(), (last, first)
