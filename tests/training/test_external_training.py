@@ -212,3 +212,13 @@ def test_maddpg_learns_simple_spread_beyond_a_random_policy(tmp_path) -> None:
     first, last = returns[:, :250].mean(), returns[:, -500:].mean(axis=1)
     assert (last > baseline + 5).all(), (last, baseline, first)
     assert (last > first + 5).all(), (last, first)
+
+
+def test_several_worlds_per_run(tmp_path, tiny) -> None:
+    over = _over(tiny, episodes=6, envs_per_run=3, learning_starts=32, save_buffers=True)
+    status, out = run_training("matd3", env=tiny_factory, overrides=over, out=tmp_path / "e", progress=False)
+    assert status == "done"
+    trainer = load_trainer(out)
+    assert len(trainer.env.envs) == 6 and len(trainer.buffer) == 6 * 6 * 3  # episodes x steps x worlds per run
+    done = trainer.buffer.sample(64, 0.4).done
+    assert float(done[:, 0].max()) == 1.0 and float(done[:, 1:].max()) == 0.0
