@@ -43,7 +43,7 @@ class GumbelExploration:
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
         """``obs [R·N, rows, obs_dim] -> soft actions [R·N, rows, act_dim]`` (fresh noise every call)."""
         logits = mlp_forward(params, obs, self.activation, self.layer_norm)
-        u = torch.rand(logits.shape, generator=self.gen)
+        u = torch.rand(logits.shape, generator=self.gen, device=logits.device)
         return gumbel_softmax(logits, self.heads, u)
 
     def reset_noise(self, params: Sequence[Tensor]) -> None:
@@ -93,9 +93,10 @@ class ParamNoiseExploration:
         self.gen = generator
         self.cfg = cfg
         # σ_0 and σ_des may be per run (ApsnConfig): [R, 1] columns broadcast over the run's groups
-        sigma0 = torch.tensor(per_run(cfg.sigma0, num_runs, "learner.apsn.sigma0"), dtype=torch.float32)
+        device = actor_params[0].device
+        sigma0 = torch.tensor(per_run(cfg.sigma0, num_runs, "learner.apsn.sigma0"), dtype=torch.float32, device=device)
         self.sigma = sigma0.reshape(num_runs, 1).repeat(1, n_agents)
-        self.last_distance = torch.zeros(num_runs, n_agents)
+        self.last_distance = torch.zeros(num_runs, n_agents, device=device)
         self.perturbed: list[Tensor] = [torch.empty_like(p, requires_grad=False) for p in actor_params]
         self.reset_noise(actor_params)
 
@@ -119,7 +120,9 @@ class ParamNoiseExploration:
         actor acts; without it the deterministic per-head softmax (the first reading)."""
         logits = mlp_forward(self.perturbed, obs, self.activation, self.layer_norm)
         if self.cfg.sample:
-            return gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+            return gumbel_softmax(
+                logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=logits.device)
+            )
         return head_softmax(logits, self.heads)
 
     @torch.no_grad()
@@ -139,7 +142,7 @@ class ParamNoiseExploration:
         elif self.cfg.distance == "logits":
             diff = clean - noisy
         else:  # "sample": the acted actions, one Gumbel noise for both
-            u = torch.rand(clean.shape, generator=self.gen)
+            u = torch.rand(clean.shape, generator=self.gen, device=clean.device)
             diff = gumbel_softmax(clean, self.heads, u) - gumbel_softmax(noisy, self.heads, u)
         return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
 
@@ -148,10 +151,14 @@ class ParamNoiseExploration:
         """Measure ``d`` and move σ one step (Eq. 14); returns ``{"sigma", "apsn_distance"}`` ``[R, N]``."""
         d = self.distance(params, obs, clean_logits)
         a = self.cfg.alpha
-        des = torch.tensor(per_run(self.cfg.sigma_des, self.R, "learner.apsn.sigma_des"), dtype=torch.float32)
-        factor = torch.where(d <= des.reshape(self.R, 1), torch.tensor(a), torch.tensor(1.0 / a))  # [R, 1] per run
+        dev = d.device
+        des = torch.tensor(
+            per_run(self.cfg.sigma_des, self.R, "learner.apsn.sigma_des"), dtype=torch.float32, device=dev
+        )
+        grow, shrink = torch.tensor(a, device=dev), torch.tensor(1.0 / a, device=dev)
+        factor = torch.where(d <= des.reshape(self.R, 1), grow, shrink)  # σ_des [R, 1]: per run
         # A non-finite d (a diverged run) leaves that run's σ unchanged rather than spreading NaN.
-        factor = torch.where(torch.isfinite(d), factor, torch.tensor(1.0))
+        factor = torch.where(torch.isfinite(d), factor, torch.tensor(1.0, device=dev))
         self.sigma.mul_(factor)
         self.last_distance.copy_(d)
         return {"sigma": self.sigma.clone(), "apsn_distance": d}

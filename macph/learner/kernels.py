@@ -95,7 +95,7 @@ class _AddReLU(torch.autograd.Function):
 
 def bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
     """``act(z + b)``, in place on ``z`` (the product of a layer), fused for ReLU."""
-    if activation == "relu":
+    if activation == "relu" and z.device.type == "cpu":  # the fused kernel is the CPU's
         if torch.is_grad_enabled() and (z.requires_grad or b.requires_grad):
             return _AddReLU.apply(z, b)
         return torch.ops.aten._add_relu_(z, b)

@@ -53,6 +53,7 @@ thread stalls every parallel op (see ``bench/update_speed.py --threads``).
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -141,7 +142,7 @@ class CentralCriticInput:
     def actor_input(self, obs: Tensor, act: Tensor, own_act: Tensor) -> tuple[Tensor, Tensor]:
         """Critic input with agent i's replayed action replaced by ``own_act [R·N, B, ad]`` in batch i."""
         R, N, B = obs.shape[:3]
-        mixed = torch.where(self._eye, own_act.reshape(R, N, B, 1, self.ad), act)
+        mixed = torch.where(self._eye.to(act.device), own_act.reshape(R, N, B, 1, self.ad), act)
         return self.critic_input(obs, mixed)
 
 
@@ -254,6 +255,30 @@ def clip_grad_norm_per_group_(params: Sequence[Tensor], max_norm: float) -> None
     torch._foreach_mul_(grads, list(scale.unbind(0)))
 
 
+def _to_device(b: Batch, device: torch.device) -> Batch:
+    """The batch on ``device`` (the buffer's host tensors, through pinned memory for CUDA); the batch
+    itself on the CPU."""
+    if device.type == "cpu":
+        return b
+    pin = device.type == "cuda"
+
+    def move(t: Tensor) -> Tensor:
+        return (t.pin_memory() if pin else t).to(device, non_blocking=pin)
+
+    return Batch(*(move(getattr(b, f.name)) for f in dataclasses.fields(b)))
+
+
+def _to_host(x: Any) -> Any:
+    """``x`` (nested dicts, lists and tuples of tensors) with every tensor on the CPU (checkpoints load anywhere)."""
+    if isinstance(x, Tensor):
+        return x.cpu()
+    if isinstance(x, dict):
+        return {k: _to_host(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_to_host(v) for v in x)
+    return x
+
+
 PAD_LOGIT = -1e4
 """Output bias of a padded action slot (``EnvSpec.act_mask``), whose weights are 0: its softmax (and
 Gumbel-softmax) probability is exactly 0 in float32, so is its gradient, and Adam never moves it."""
@@ -295,7 +320,9 @@ class Learner:
     gradient clipping (per group) and losses (summed over groups, so each group's gradient is its own).
     """
 
-    def __init__(self, cfg: LearnerConfig, spec: EnvSpec, num_runs: int, seed: int) -> None:
+    def __init__(
+        self, cfg: LearnerConfig, spec: EnvSpec, num_runs: int, seed: int, device: str | torch.device = "cpu"
+    ) -> None:
         if num_runs < 1:
             raise ValueError(f"num_runs must be >= 1, got {num_runs}")
         self.cfg, self.spec = cfg, spec
@@ -305,6 +332,8 @@ class Learner:
         self.C = cfg.n_critics
         self._mm = torch.bfloat16 if cfg.precision == "bf16" else None  # the one place precision is read
         self.seed = int(seed)
+        self.device = torch.device(device)
+        """Where networks, optimiser state, noise and batches live (replay stays in host memory)."""
         self.ci = make_critic_input(cfg, spec)
 
         gens = run_generators(self.seed, self.R, stream=0)
@@ -315,9 +344,14 @@ class Learner:
         self.critic = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
         self.actor_target = init_mlp(a_sizes, (1, self.R, self.L), gens)
         self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
+        # drawn on the CPU (the same initial networks on every device), then moved; a no-op on the CPU
+        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
+            net[:] = [t.to(self.device) for t in net]
         # Padded action slots (a third-party env's agents with fewer actions than the largest): output
         # weights 0 and bias PAD_LOGIT give them probability exactly 0, and exactly 0 gradient, forever.
         self._act_mask = action_mask(spec, self.R, self.L)  # bool [R·L, 1, ad] or None
+        if self._act_mask is not None:
+            self._act_mask = self._act_mask.to(self.device)
         if self._act_mask is not None:
             pad = ~self._act_mask
             for net in (self.actor, self.actor_target):
@@ -341,12 +375,12 @@ class Learner:
             self.opt_actor = torch.optim.Adam(self.actor, foreach=True, **adam)
             self.opt_critic = torch.optim.Adam(self.critic, foreach=True, **adam)
 
-        self.gen = torch.Generator()
+        self.gen = torch.Generator(device=self.device)
         self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
         self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor)
         self.n_updates = 0
         self.n_actor_updates = 0
-        self._last_actor_loss = torch.zeros(self.R, self.N)
+        self._last_actor_loss = torch.zeros(self.R, self.N, device=self.device)
 
     # ------------------------------------------------------------------ acting
 
@@ -361,6 +395,7 @@ class Learner:
             o = torch.from_numpy(obs)  # no copy
         else:
             o = torch.tensor(np.asarray(obs, dtype=np.float32))
+        o = o.to(self.device)  # a no-op on the CPU
         R, N, od = o.shape[0], o.shape[-2], o.shape[-1]
         if o.dim() < 3 or R != self.R or N != self.N or od != self.od:
             raise ValueError(f"act: obs shape {tuple(o.shape)} does not match [R={self.R}, *E, N={self.N}, {self.od}]")
@@ -382,8 +417,8 @@ class Learner:
                 mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads
             )
         if E == 1:
-            return a.reshape(R, *lead, N, self.ad).numpy()
-        return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().numpy()
+            return a.reshape(R, *lead, N, self.ad).cpu().numpy()
+        return a.reshape(R, N, E, self.ad).transpose(1, 2).reshape(R, *lead, N, self.ad).contiguous().cpu().numpy()
 
     def reset_noise(self) -> None:
         """Call at every episode start: APSN resamples its behaviour perturbation (no-op for Gumbel)."""
@@ -423,7 +458,7 @@ class Learner:
 
         def target_policy(x: Tensor) -> Tensor:
             logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm, self._mm)
-            a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+            a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=logits.device))
             a = add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
             if self._act_mask is not None and cfg.target_noise > 0:  # padded slots stay exactly 0
                 a = a * self._real  # [G, rows, ad] * [G, 1, ad]
@@ -440,7 +475,7 @@ class Learner:
         action slots only: a padded slot's constant PAD_LOGIT must neither count nor receive gradient."""
         if self._act_mask is None:
             return logits.square().mean(dim=(1, 2))
-        sq = torch.where(self._act_mask, logits, torch.zeros((), dtype=logits.dtype)).square()
+        sq = torch.where(self._act_mask, logits, torch.zeros((), dtype=logits.dtype, device=logits.device)).square()
         return sq.sum(dim=(1, 2)) / (self._real_count * logits.shape[1])
 
     @torch.no_grad()
@@ -466,7 +501,7 @@ class Learner:
         if ok.all():
             return ok
         # rare: confirm elementwise, so huge but finite values (an overflowing sum) are not reported
-        ok = torch.ones(self.R, dtype=torch.bool)
+        ok = torch.ones(self.R, dtype=torch.bool, device=self.device)
         for x in losses:
             ok &= torch.isfinite(x).reshape(-1, self.R, self.N).all(dim=2).all(dim=0)
         for p in self.critic + self.actor:
@@ -503,7 +538,7 @@ class Learner:
                 f"update: the buffer samples {groups} batch(es) per run, this learner trains {L} agent group(s) "
                 f"(build it with make_buffer(..., groups=cfg.agent_groups(n_agents)))"
             )
-        b = buffer.sample(cfg.batch_size, beta)
+        b = _to_device(buffer.sample(cfg.batch_size, beta), self.device)
         B = b.rew.shape[-1]
 
         # --- critic (Eq. 9 / Eq. 16)
@@ -524,7 +559,7 @@ class Learner:
         if do_actor:
             logits = mlp_forward(self.actor, own_obs, cfg.activation, cfg.apsn.layer_norm, self._mm)
             stats.update(self.exploration.adapt(self.actor, own_obs, logits))
-            a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen))
+            a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=self.device))
             critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads
             q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), B)[0]  # [R, N, B]
             la = -q_pi.mean(dim=-1) + cfg.actor_reg * self._logit_penalty(logits).reshape(R, L)
@@ -543,7 +578,8 @@ class Learner:
         td_abs = td.detach().abs().amax(dim=0)  # [R, N, B]
         # A diverged run must not stop the others: its non-finite |δ| become priority 0 (+ε in
         # the buffer); the run is reported through ``finite`` and stopped by the training loop.
-        buffer.update_priorities(b.indices, torch.where(torch.isfinite(td_abs), td_abs, torch.zeros(())))
+        zero = torch.zeros((), device=self.device)
+        buffer.update_priorities(b.indices, torch.where(torch.isfinite(td_abs), td_abs, zero))  # to host in the buffer
         self.n_updates += 1
 
         lcd = lc.detach()
@@ -553,7 +589,7 @@ class Learner:
             q_mean=q.detach()[0].mean(dim=-1),
             target_mean=y.mean(dim=-1),
             td_abs_mean=td_abs.mean(dim=-1),
-            actor_updated=torch.full((R,), do_actor, dtype=torch.bool),
+            actor_updated=torch.full((R,), do_actor, dtype=torch.bool, device=self.device),
             finite=self._finite_per_run(lcd, self._last_actor_loss),
         )
         return stats
@@ -574,16 +610,16 @@ class Learner:
         """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG."""
         return {
             "meta": self._meta(),
-            "actor": [p.detach().clone() for p in self.actor],
-            "critic": [p.detach().clone() for p in self.critic],
-            "actor_target": [p.clone() for p in self.actor_target],
-            "critic_target": [p.clone() for p in self.critic_target],
-            "opt_actor": copy.deepcopy(self.opt_actor.state_dict()),
-            "opt_critic": copy.deepcopy(self.opt_critic.state_dict()),
-            "exploration": self.exploration.state_dict(),
+            "actor": [p.detach().cpu().clone() for p in self.actor],
+            "critic": [p.detach().cpu().clone() for p in self.critic],
+            "actor_target": [p.cpu().clone() for p in self.actor_target],
+            "critic_target": [p.cpu().clone() for p in self.critic_target],
+            "opt_actor": _to_host(copy.deepcopy(self.opt_actor.state_dict())),
+            "opt_critic": _to_host(copy.deepcopy(self.opt_critic.state_dict())),
+            "exploration": _to_host(self.exploration.state_dict()),
             "n_updates": self.n_updates,
             "n_actor_updates": self.n_actor_updates,
-            "last_actor_loss": self._last_actor_loss.clone(),
+            "last_actor_loss": self._last_actor_loss.cpu().clone(),
             "generator": self.gen.get_state(),
         }
 
@@ -604,5 +640,8 @@ class Learner:
         self.exploration.load_state_dict(sd["exploration"])
         self.n_updates = int(sd["n_updates"])
         self.n_actor_updates = int(sd["n_actor_updates"])
-        self._last_actor_loss = sd["last_actor_loss"].clone()
-        self.gen.set_state(sd["generator"])
+        self._last_actor_loss = sd["last_actor_loss"].to(self.device).clone()
+        try:
+            self.gen.set_state(sd["generator"])
+        except RuntimeError:  # a checkpoint written on another kind of device: its stream does not carry over
+            self.gen.manual_seed(derived_seed(self.seed, 1 << 20, self.n_updates))
