@@ -7,6 +7,7 @@ back with :func:`load_config` rebuilds the same config (every key and type check
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -16,9 +17,16 @@ import yaml
 from macph.buffers.config import PER_RUN_FIELDS
 from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
 from macph.envs.external import EXTERNAL, check_reference
-from macph.envs.schedule import PAPER_CHANGE_POINTS  # the one definition, in the lowest layer that needs it
+from macph.envs.schedule import (
+    PAPER_CHANGE_POINTS,  # the one definition, in the lowest layer that needs it
+    Phase,
+    paper_schedule,
+)
 from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
 from macph.learner import PRESETS, LearnerConfig, make_preset
+
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:[0-9]+)?|mps")
+"""Devices ``TrainConfig.device`` may name (whether this machine has it is checked when training starts)."""
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,10 @@ class TrainConfig:
     """Keyword arguments of the env callable (env_kwargs.KEY=VALUE; plain YAML values)."""
     reward: Literal["own", "team"] = "own"
     """env only: each agent learns from its own reward (own), or every agent from the mean over agents (team)."""
+    env_phases: tuple[dict[str, Any], ...] | None = None
+    """env only: a non-stationary env, one env_kwargs override per phase (phase k builds its copies with {**env_kwargs, **env_phases[k]}), len(change_points) + 1 of them, e.g. [{}, {local_ratio: 0.9}]; agents and spaces must stay the same. None = stationary."""
+    env_change: str | None = None
+    """env only: a non-stationary env changed in place instead: 'module:callable' called as f(env, k) on every copy whenever it enters phase k (phase 0 right after it is built; on resume straight into the phase of the episode), with change_points; excludes env_phases."""
     runs: int = 1
     """Independent runs trained in lockstep as a batch (own seeds, networks, buffers, noise)."""
     episodes: int = 60_000
@@ -50,9 +62,11 @@ class TrainConfig:
     episode_length: int = 25
     """Steps per episode (time limit; MPE has no terminal states)."""
     change_points: tuple[int, ...] | None = None
-    """Episodes at which the world changes (-ns only; obstacles appear at the 1st, 3rd, ... and vanish at the 2nd, 4th, ...); None = the paper's two (times change_scale)."""
+    """Episodes at which the world changes (-ns, or env with env_phases / env_change; without phases obstacles appear at the 1st, 3rd, ... and vanish at the 2nd, 4th, ...); None = the paper's two (times change_scale; -ns only)."""
     change_scale: float = 1.0
     """Factor applied to the paper's change points when change_points is None (quick looks)."""
+    phases: tuple[dict[str, Any], ...] | None = None
+    """-ns only: the hidden world of each phase, len(change_points) + 1 mappings of Phase fields (n_obstacles, radius, positions, visible, contact_penalty, obstacles_push_all, damping, mass, accel, max_speed, landmark_range, landmark_offset, collision_penalty, disabled_agents; omitted fields keep the paper's world), e.g. [{}, {damping: 0.5}, {disabled_agents: [0]}]; recorded in full. None = the paper's phases (no obstacles, two hidden obstacles, none, ... alternating)."""
     learning_starts: int | None = None
     """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
     update_every: int = 100
@@ -69,6 +83,10 @@ class TrainConfig:
     """Include the replay buffers in checkpoints (large; needed for bit-exact resume)."""
     threads: int = 1
     """Torch intra-op threads for this process (small networks run fastest on 1; see bench/train_speed.py)."""
+    device: str = "cpu"
+    """Where networks, optimiser state, noise and batches live: cpu, cuda, cuda:1, mps (replay stays in host
+    memory; batches move through pinned memory). A record-only field: other devices change rounding, not what
+    is trained."""
     tensorboard: bool = True
     """Write TensorBoard event files (losses, APSN sigma, priority statistics, returns)."""
     learner: LearnerConfig = field(default_factory=lambda: make_preset("macph"))
@@ -76,6 +94,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         self._check_external()
+        self._check_phases()
         if self.scenario not in SCENARIOS and self.scenario != EXTERNAL:
             raise ConfigError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
         if self.preset not in PRESETS:
@@ -104,6 +123,11 @@ class TrainConfig:
         if not (0 < self.change_scale < float("inf")):  # also rejects NaN
             raise ConfigError(f"change_scale must be a finite number > 0, got {self.change_scale}")
         if self.change_points is not None and not self.non_stationary and self.change_points:
+            if self.env is not None:
+                raise ConfigError(
+                    f"change_points with env needs what changes at them: env_phases (env_kwargs per phase) or "
+                    f"env_change (module:callable), got change_points={list(self.change_points)}"
+                )
             raise ConfigError(
                 f"change_points is only for the -ns scenarios, got {list(self.change_points)} for {self.scenario}"
             )
@@ -129,6 +153,8 @@ class TrainConfig:
                 f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
             )
         self._check_per_run()
+        if not isinstance(self.device, str) or not DEVICE_PATTERN.fullmatch(self.device):
+            raise ConfigError(f"device must be cpu, cuda, cuda:<index> or mps, got {self.device!r}")
 
     def _check_per_run(self) -> None:
         """A per-run value (a list, :data:`PER_RUN_FIELDS`) gives exactly one value per run."""
@@ -141,10 +167,123 @@ class TrainConfig:
                     f"{key} gives {len(node)} per-run values for runs = {self.runs}; give one value or {self.runs}"
                 )
 
+    def _check_phases(self) -> None:
+        """``phases`` (-ns only): one mapping of :class:`~macph.envs.schedule.Phase` fields per phase, each
+        key a Phase field and each value valid for the scenario; normalised to the full Phase record."""
+        if self.phases is None:
+            return
+        if self.env is not None:
+            raise ConfigError(
+                "phases is for the built-in -ns scenarios; a third-party env changes through env_phases "
+                "(env_kwargs per phase) or env_change (module:callable)"
+            )
+        if not self.scenario.endswith("-ns"):
+            raise ConfigError(
+                f"phases is only for the -ns scenarios (navigation-ns, communication-ns), got it for {self.scenario}"
+            )
+        if isinstance(self.phases, (str, bytes, dict)) or not isinstance(self.phases, (tuple, list)):
+            raise ConfigError(f"phases must be a list of mappings of Phase fields, got {self.phases!r}")
+        valid = [f.name for f in dataclasses.fields(Phase)]
+        built = []
+        for k, d in enumerate(self.phases):
+            if not isinstance(d, dict):
+                raise ConfigError(f"phases[{k}] must be a mapping of Phase fields ({', '.join(valid)}), got {d!r}")
+            for key in d:
+                if key not in valid:
+                    raise ConfigError(f"phases[{k}] has unknown key {key!r}; valid keys: {', '.join(valid)}")
+            try:
+                built.append(Phase.from_dict(d))
+            except (ValueError, TypeError) as exc:
+                raise ConfigError(f"phases[{k}]: {exc}") from None
+        cps = self.resolved_change_points
+        if len(built) != len(cps) + 1:
+            raise ConfigError(
+                f"phases gives {len(built)} phase(s) for change_points {list(cps)}: give len(change_points) + 1 = "
+                f"{len(cps) + 1}"
+            )
+        n, collide = (self.n_agents, True) if self.base_scenario == "navigation" else (2, False)
+        for k, ph in enumerate(built):
+            bad = [i for i in ph.disabled_agents if i >= n]
+            if bad:
+                raise ConfigError(
+                    f"phases[{k}].disabled_agents names agent(s) {bad}; {self.scenario} has {n} agents (0..{n - 1})"
+                )
+            if ph.collision_penalty != 1.0 and not collide:
+                raise ConfigError(
+                    f"phases[{k}].collision_penalty={ph.collision_penalty} would change nothing: "
+                    f"{self.base_scenario} agents never collide with each other"
+                )
+        object.__setattr__(self, "phases", tuple(ph.to_dict() for ph in built))
+
+    @property
+    def resolved_phases(self) -> tuple[Phase, ...]:
+        """The phases of a -ns scenario's schedule: :attr:`phases`, or the paper's (no obstacles, two hidden
+        obstacles, no obstacles; more change points keep alternating). Empty for the others."""
+        if self.env is not None or not self.non_stationary:
+            return ()
+        if self.phases is not None:
+            return tuple(Phase.from_dict(d) for d in self.phases)
+        paper = paper_schedule(self.scenario, seed=0)
+        n = len(self.resolved_change_points) + 1
+        return tuple(paper.phases[0] if k % 2 == 0 else paper.phases[1] for k in range(n))
+
+    def _check_env_phases(self) -> None:
+        """``env_phases`` / ``env_change`` (a non-stationary third-party env): with ``change_points``, one
+        plain-data override mapping per phase, or a ``module:callable``; they exclude each other."""
+        if self.env_phases is not None and self.env_change is not None:
+            raise ConfigError(
+                "env_phases and env_change exclude each other: env_phases rebuilds the copies with each "
+                "phase's env_kwargs, env_change changes them in place; give one"
+            )
+        name = "env_phases" if self.env_phases is not None else "env_change"
+        if self.env_change is not None:
+            if not isinstance(self.env_change, str):
+                raise ConfigError(f"env_change must be a 'module:callable' string, got {self.env_change!r}")
+            try:
+                check_reference(self.env_change)
+            except ConfigError:
+                raise ConfigError(
+                    f"env_change must be 'module:callable' (called as f(env, phase_index)), got {self.env_change!r}"
+                ) from None
+        if self.change_points is None:
+            raise ConfigError(
+                f"{name} needs change_points: the episodes at which phases 1, 2, ... start (--set change_points=[...])"
+            )
+        if self.env_phases is None:
+            return
+        phases = self.env_phases
+        if isinstance(phases, (str, bytes, dict)) or not isinstance(phases, (tuple, list)):
+            raise ConfigError(f"env_phases must be a list of env_kwargs mappings, one per phase, got {phases!r}")
+        for k, d in enumerate(phases):
+            if not isinstance(d, dict) or not all(isinstance(key, str) for key in d):
+                raise ConfigError(f"env_phases[{k}] must be a mapping of keyword names to values, got {d!r}")
+            if "render_mode" in d:
+                raise ConfigError(f"env_phases[{k}] sets render_mode, which macph chooses (render)")
+            try:
+                if yaml.safe_load(yaml.safe_dump(d)) != d:
+                    raise yaml.YAMLError
+            except yaml.YAMLError:
+                raise ConfigError(
+                    f"env_phases[{k}] must hold plain YAML values (numbers, strings, booleans, lists, mappings), "
+                    f"got {d!r}"
+                ) from None
+        if len(phases) != len(self.change_points) + 1:
+            raise ConfigError(
+                f"env_phases gives {len(phases)} phase(s) for change_points {list(self.change_points)}: give "
+                f"len(change_points) + 1 = {len(self.change_points) + 1}"
+            )
+        object.__setattr__(self, "env_phases", tuple(dict(d) for d in phases))
+
     def _check_external(self) -> None:
-        """``env``, ``env_kwargs`` and ``reward`` (a third-party env, :mod:`macph.envs.external`): ``env``
-        and a built-in scenario exclude each other, and the other two need ``env``."""
+        """``env``, ``env_kwargs``, ``reward``, ``env_phases`` and ``env_change`` (a third-party env,
+        :mod:`macph.envs.external`): ``env`` and a built-in scenario exclude each other, and the others
+        need ``env``."""
         if self.env is None:
+            for name in ("env_phases", "env_change"):
+                if getattr(self, name) is not None:
+                    raise ConfigError(
+                        f"{name} needs env (module:callable); the built-in -ns scenarios change through phases"
+                    )
             if self.scenario == EXTERNAL:
                 raise ConfigError(
                     "scenario 'external' is recorded for runs on a third-party env: set env=module:callable"
@@ -185,10 +324,14 @@ class TrainConfig:
                     f"{name} is for the built-in scenarios; an env's agents and rules are its own "
                     f"(got {name}={getattr(self, name)!r} with env={self.env})"
                 )
+        if self.env_phases is not None or self.env_change is not None:
+            self._check_env_phases()
 
     @property
     def non_stationary(self) -> bool:
-        """Whether the scenario has a change-point schedule."""
+        """Whether the world has a change-point schedule: a -ns scenario, or an env with env_phases or env_change."""
+        if self.env is not None:
+            return self.env_phases is not None or self.env_change is not None
         return self.scenario.endswith("-ns")
 
     @property
@@ -203,6 +346,8 @@ class TrainConfig:
             return ()
         if self.change_points is not None:
             return tuple(self.change_points)
+        if self.env is not None:  # refused by _check_env_phases; says () while it is being checked
+            return ()
         return tuple(max(1, round(c * self.change_scale)) for c in PAPER_CHANGE_POINTS[self.scenario])
 
     @property
@@ -243,6 +388,9 @@ def build_config(
         kwargs = data.get("env_kwargs") or {}
         if not isinstance(kwargs, dict):
             raise ConfigError(f"env_kwargs must be a mapping of keyword names to values, got {kwargs!r}")
+        first = (data.get("env_phases") or [{}])[0] if isinstance(data.get("env_phases"), (list, tuple)) else {}
+        if isinstance(first, dict):  # the episode length of phase 0 (every phase keeps it)
+            kwargs = {**kwargs, **first}
         data["episode_length"] = default_episode_length(data["env"], kwargs)
     preset_name = data.get("preset", preset)
     if not isinstance(preset_name, str) or preset_name not in PRESETS:
@@ -293,7 +441,7 @@ def load_config(path: str | Path, notes: list[str] | None = None) -> TrainConfig
     return from_dict(TrainConfig, data)
 
 
-RECORD_ONLY_FIELDS = ("greedy_eval_episodes", "checkpoint_every", "save_buffers", "threads", "tensorboard")
+RECORD_ONLY_FIELDS = ("greedy_eval_episodes", "checkpoint_every", "save_buffers", "threads", "tensorboard", "device")
 """TrainConfig fields that change what is recorded or how fast, never what is trained."""
 
 
@@ -308,6 +456,9 @@ def training_identity(cfg: TrainConfig) -> dict:
         data.pop(name, None)
     if cfg.env is None:  # the built-in scenarios' identities are what they were before env existed
         for name in ("env", "env_kwargs", "reward"):
+            data.pop(name, None)
+    for name in ("phases", "env_phases", "env_change"):  # and what they were before phases existed
+        if data.get(name) is None:
             data.pop(name, None)
     learner = data["learner"]
     learner.pop("update_threads", None)

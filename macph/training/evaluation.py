@@ -7,7 +7,7 @@ import numpy as np
 from macph.learner import Learner
 from macph.training.config import TrainConfig
 
-__all__ = ["GREEDY_SEED_OFFSET", "greedy_returns"]
+__all__ = ["GREEDY_SEED_OFFSET", "block_means", "greedy_returns"]
 
 GREEDY_SEED_OFFSET = 7_919
 """The evaluation worlds are seeded ``cfg.seed + 7919``: the same episodes at every evaluation point."""
@@ -18,12 +18,19 @@ def greedy_returns(cfg: TrainConfig, learner: Learner, episodes: int, episode_in
 
     ``make_env(cfg, num_worlds, seed)`` builds the worlds (the training's own builder)."""
     env = make_env(cfg, num_worlds=cfg.runs, seed=cfg.seed + GREEDY_SEED_OFFSET)
-    # a third-party env has no phases: its k-th evaluation episode is its episode k of the evaluation seed
+    # a third-party env: its k-th evaluation episode is seeded as its episode k, in the phase of episode_index
     reset_evaluation = getattr(env, "reset_evaluation", None)
     total = np.zeros(cfg.runs)
     for k in range(episodes):
-        obs = env.reset(episode_index) if reset_evaluation is None else reset_evaluation(k)
+        obs = env.reset(episode_index) if reset_evaluation is None else reset_evaluation(k, episode_index)
         for _ in range(cfg.episode_length):
             obs, rew, _ = env.step(learner.act(obs, explore=False))
             total += rew.mean(axis=1)
     return total / episodes
+
+
+def block_means(returns: np.ndarray, episode: int, every: int) -> np.ndarray:
+    """Each run's mean team return over the ``every`` training episodes before ``episode``, ``[R]``
+    (an evaluation point; NaN for a stopped run)."""
+    with np.errstate(all="ignore"):
+        return returns[:, max(0, episode - every) : episode].mean(axis=1)

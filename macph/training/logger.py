@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,14 @@ class RunLogger:
     def __init__(self, out: Path, runs: int, n_agents: int, eval_every: int, tensorboard: bool) -> None:
         self.out, self.runs, self.n_agents, self.every, self.tb = Path(out), runs, n_agents, eval_every, tensorboard
         self._writer = None
+        self.pending: dict[str, list[np.ndarray]] = {}
+        """The updates' statistics since the last evaluation point (saved in checkpoints)."""
+
+    def collect(self, stats: Mapping[str, Any]) -> None:
+        """Keep one update's statistics (tensors ``[R]`` or ``[R, N]``) for the next TensorBoard point."""
+        for k, v in stats.items():
+            if k != "finite":
+                self.pending.setdefault(k, []).append(v.detach().float().cpu().numpy())
 
     # ------------------------------------------------------------------ evals.csv
     def header(self) -> list[str]:
@@ -80,10 +89,10 @@ class RunLogger:
         per_run: np.ndarray,
         greedy: np.ndarray | None,
         buffer_stats: dict[str, float],
-        update_stats: dict[str, list[np.ndarray]],
     ) -> None:
         """Returns, greedy returns, the buffer's statistics and the means of the updates' statistics since
-        the last point (APSN's σ per run and agent group at the latest update)."""
+        the last point (APSN's σ per run and agent group at the latest update); then starts a new point."""
+        update_stats, self.pending = self.pending, {}
         if not self.tb:
             return
         if self._writer is None:

@@ -7,12 +7,15 @@ windows as the report and ``macph compare``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from macph.metrics import WINDOWS, eval_points, stage_bounds
+from macph.rundir import SUMMARY, atomic_write_bytes
 from macph.training.config import TrainConfig
 
-__all__ = ["summary_text"]
+__all__ = ["summary_text", "write_summary"]
 
 
 def summary_text(cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float], failed: dict[int, str]) -> str:
@@ -64,3 +67,12 @@ def summary_text(cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float],
         "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt",
     ]
     return "\n".join(lines) + "\n"
+
+
+def write_summary(
+    out: Path, cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float], failed: dict[int, str]
+) -> Path:
+    """Write :func:`summary_text` as the run directory's ``summary.md`` (atomically)."""
+    path = Path(out) / SUMMARY
+    atomic_write_bytes(path, summary_text(cfg, returns, timer, failed).encode())
+    return path

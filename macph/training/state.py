@@ -1,0 +1,105 @@
+"""What a training checkpoint holds besides the file format (:mod:`macph.training.checkpoint`): the loop's
+counters and the payload composed from the trainer's parts, and the progress bar with Ctrl-C handling."""
+
+from __future__ import annotations
+
+import contextlib
+import pickle
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from macph.configs import to_dict
+from macph.envs.external import ExternalVecEnv
+
+__all__ = ["LoopState", "Restored", "missing_buffers_note", "payload", "restore", "progress"]
+
+
+@dataclass
+class LoopState:
+    """Counters of a training, saved in checkpoints."""
+
+    episode: int = 0
+    """Episodes completed per run."""
+    steps: int = 0
+    """Env steps completed per run."""
+    updates: int = 0
+    """Updates done (each trains every agent of every run once)."""
+
+    def where(self) -> str:
+        """The moment, for messages: ``step S (episode E, update U)``."""
+        return f"step {self.steps} (episode {self.episode}, update {self.updates})"
+
+
+def payload(trainer: Any) -> dict[str, Any]:
+    """The checkpoint payload of a :class:`~macph.training.loop.Trainer`: config, counters, learner, world,
+    replay (with ``save_buffers``), returns so far, stopped runs and the pending update statistics."""
+    env = trainer.env
+    return {
+        "config": to_dict(trainer.cfg),
+        "loop": vars(trainer.state).copy(),
+        "learner": trainer.learner.state_dict(),
+        # a third-party env is rebuilt from the config (it may not pickle; episodes start with a seeded reset)
+        "env": {"external": trainer.cfg.env} if isinstance(env, ExternalVecEnv) else pickle.dumps(env),
+        "buffer": trainer.buffer.state_dict() if trainer.cfg.save_buffers else None,
+        "returns": trainer.returns[:, : trainer.state.episode].copy(),
+        "failed": dict(trainer.failed),
+        "stats": trainer.logger.pending,
+    }
+
+
+@dataclass
+class Restored:
+    """A payload read back: what the trainer takes over (the learner and buffer are restored in place)."""
+
+    loop: LoopState
+    env: Any | None
+    """The pickled built-in world, or None (a third-party env, rebuilt from the config)."""
+    returns: np.ndarray
+    failed: dict[int, str]
+    pending: dict[str, list[np.ndarray]]
+    buffers: bool
+    """Whether the replay buffers were in the checkpoint."""
+
+
+def restore(state: dict[str, Any], learner: Any, buffer: Any) -> Restored:
+    """Load ``state`` (a :func:`payload`) into ``learner`` and ``buffer`` and return the rest."""
+    learner.load_state_dict(state["learner"])
+    if state["buffer"] is not None:
+        buffer.load_state_dict(state["buffer"])
+    env = pickle.loads(state["env"]) if isinstance(state["env"], (bytes, bytearray)) else None
+    failed = {int(k): v for k, v in state["failed"].items()}
+    return Restored(
+        LoopState(**state["loop"]), env, state["returns"], failed, state.get("stats", {}), state["buffer"] is not None
+    )
+
+
+def missing_buffers_note(cfg: Any) -> str:
+    """What resuming from a checkpoint without replay buffers means for ``cfg`` (a TrainConfig)."""
+    starts = cfg.learning_start_transitions
+    return (
+        f"note: the checkpoint holds no replay buffers (save_buffers=false): learning pauses until "
+        f"{starts:,} new transitions per run ({-(-starts // cfg.episode_length):,} episodes) are stored; "
+        f"--set save_buffers=true makes resume exact"
+    )
+
+
+@contextlib.contextmanager
+def progress(show: bool, total: int, initial: int, on_interrupt: Callable[[], None]) -> Iterator[Any]:
+    """A tqdm bar (or None) for the training's episodes, with Ctrl-C routed to ``on_interrupt`` meanwhile."""
+    old = signal.signal(signal.SIGINT, lambda signum, frame: on_interrupt())
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr)
+    try:
+        yield bar
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if bar is not None:
+            bar.close()
