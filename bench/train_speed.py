@@ -34,6 +34,7 @@ Usage::
     python bench/train_speed.py --only-benchmarl      # just the BenchMARL-shaped config
     python bench/train_speed.py --prefill 1000000     # also MACPH nav R=5 with full |D| = 1e6 buffers
     python bench/train_speed.py --threads 1 --update-threads 2   # thread settings (see docs/speed.md)
+    python bench/train_speed.py --device cuda --quick            # networks and batches on a GPU (replay on the host)
 
 Results and their discussion: docs/speed.md.
 """
@@ -67,6 +68,7 @@ def _overrides(args: dict) -> dict:
         "episodes": args["fill"] + args["timed"],
         "tensorboard": False,
         "threads": args["threads"],
+        "device": args.get("device", "cpu"),
         "learning_starts": max(1024, args["fill"] * args.get("episode_length", 25)),
     }
     if args.get("update_threads"):
@@ -244,6 +246,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="repetitions of each configuration (min and median)")
     ap.add_argument("--threads", type=int, default=1, help="TrainConfig.threads (torch intra-op threads)")
     ap.add_argument("--update-threads", type=int, default=0, help="learner.update_threads (0: same as --threads)")
+    ap.add_argument("--device", default="cpu", help="TrainConfig.device: cpu, cuda, cuda:N, mps")
     ap.add_argument("--no-compare", action="store_true", help="skip 5 runs lockstep vs one after another")
     ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
     ap.add_argument("--only-benchmarl", action="store_true")
@@ -263,7 +266,14 @@ def main() -> None:
         return
     if args.quick:
         args.fill, args.timed, args.presets = 200, 200, "macph"
-    base = dict(fill=args.fill, timed=args.timed, threads=args.threads, update_threads=args.update_threads, seed=0)
+    base = dict(
+        fill=args.fill,
+        timed=args.timed,
+        threads=args.threads,
+        update_threads=args.update_threads,
+        seed=0,
+        device=args.device,
+    )
     import torch
 
     print(

@@ -38,6 +38,11 @@ BATTERY: list[tuple[list[str], str]] = [
     (["--runs", "100000000"], "memory"),
     (S("learner.replay.capacity=1e12"), "capacity"),
     (S("n_agents=100000"), "memory"),
+    # devices and per-run values
+    (S("device=gpu"), "device must be"),
+    *([(S("device=cuda"), "not available")] if not __import__("torch").cuda.is_available() else []),
+    (S("learner.apsn.sigma0=[0.1,0.2]"), "per-run values"),
+    (S("learner.replay.recent=[]"), "non-empty"),
     (S("learner.hidden=1e7"), "memory"),
     # whole groups given the wrong shape
     (S("learner=[1,2]"), "learner"),
