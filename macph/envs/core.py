@@ -147,7 +147,11 @@ class BatchedWorld(KeepsViews):
         ``vel [W, N, 2]`` is a view of it.
       * ``Cp [dim_c, N, W]`` communication states (the last say vector; zeros when silent);
         ``comm [W, N, dim_c]`` is a view of it.
-    Shared by all worlds: ``size [E]``, ``mass [N]``, ``collide [E]`` (bool), ``obstacle_active [K]``.
+    Shared by all worlds: ``size [E]``, ``mass [N]``, ``collide [E]`` (bool), ``obstacle_active [K]``, and
+    the change kinds a phase may set (:meth:`set_dynamics`, :meth:`set_landmark_area`,
+    ``collision_penalty``): ``damping``, ``sensitivity``, ``max_speed``, ``disabled [N]`` (bool),
+    ``landmark_range``, ``landmark_offset``. Their defaults are MPE's, and with them the step does exactly
+    the arithmetic it did before they existed.
     Geometry cached after every move (``refresh``): ``rel [2, E, N, W]`` = pos_e - pos_i per axis,
     ``d2`` and ``dist [E, N, W]`` (squared) distances between entity e and agent i.
     Contact pairs (unique (agent a, entity b) pairs that push) and touch pairs (that cost reward)
@@ -177,21 +181,17 @@ class BatchedWorld(KeepsViews):
         self.Vp = np.zeros((2, N, W))
         self.Cp = np.zeros((dim_c, N, W))
         self.size = np.concatenate([np.full(N, agent_size), np.full(L, 0.05), np.full(K, 0.2)])
-        self.mass = np.ones(N)
         self.collide = np.concatenate([np.full(N, agents_collide), np.zeros(L, bool), np.zeros(K, bool)])
         self.obstacle_active = np.zeros(K, bool)
         self.obstacle_penalty = 1.0
         self.obstacles_push_all = True
-        # Action vector -> force: u = sensitivity * sign * (a1 - a2, a3 - a4).
-        A = np.zeros((5, 2))
-        sign = 1.0 if physics.convention == "mpe" else -1.0
-        A[1, 0], A[2, 0], A[3, 1], A[4, 1] = sign, -sign, sign, -sign
-        self.act_to_force = A * physics.sensitivity
-        """``[5, 2]``: u_i = a_i[:5] @ act_to_force (for reference; the step uses the planar form)."""
-        # dv[k] = A_dt[k] @ a[:5] (dt folded in): one matmul maps every agent's action of every world.
-        self._A_dt = np.ascontiguousarray(self.act_to_force.T * physics.dt)  # [2, 5]
-        self._inv_mass = (1.0 / self.mass)[:, None]  # [N, 1]
-        self._unit_mass = bool(np.all(self.mass == 1.0))
+        self.collision_penalty = 1.0
+        """Reward cost to an agent per other agent it touches (navigation's 1); set before :meth:`set_pairs`."""
+        self.landmark_range = 1.0
+        """Landmarks are placed uniformly in ``landmark_offset +- landmark_range`` per axis (MPE: +-1)."""
+        self.landmark_offset = (0.0, 0.0)
+        """Centre ``(x, y)`` of the landmark square."""
+        self.set_dynamics(physics.damping, 1.0, physics.sensitivity, None, (), pairs=False)
         self.rel = np.zeros((2, E, N, W))
         self.d2 = np.zeros((E, N, W))
         self.dist = np.zeros((E, N, W))
@@ -211,7 +211,59 @@ class BatchedWorld(KeepsViews):
         self.d2_flat = self.d2.reshape(E * N, W)
         self._dist_flat = self.dist.reshape(E * N, W)
 
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        if "damping" not in self.__dict__:  # a world pickled before the change kinds existed: MPE's values
+            self.collision_penalty = 1.0
+            self.landmark_range, self.landmark_offset = 1.0, (0.0, 0.0)
+            self.set_dynamics(self.physics.damping, 1.0, self.physics.sensitivity, None, (), pairs=False)
+
     # -- configuration (episode boundaries only) -----------------------------------------------
+    def set_dynamics(
+        self,
+        damping: float,
+        mass: float,
+        accel: float,
+        max_speed: float | None,
+        disabled: tuple[int, ...] | list[int] = (),
+        pairs: bool = True,
+    ) -> None:
+        """Dynamics of every agent in every world: velocity ``damping``, ``mass``, action-to-force gain
+        ``accel`` (MPE's sensitivity), ``max_speed`` (None = unlimited) and the ``disabled`` agents, whose
+        actions have no effect (no action force, no message). ``pairs``: rebuild the contact pairs, whose
+        forces depend on the mass (off only while the world is being built)."""
+        N, ph = self.N, self.physics
+        dead = np.zeros(N, bool)
+        dead[list(disabled)] = True
+        self.damping = float(damping)
+        self._keep = 1.0 - self.damping
+        """Velocity kept per step, ``1 - damping``."""
+        self.sensitivity = float(accel)
+        self.max_speed = None if max_speed is None else float(max_speed)
+        self.disabled = dead
+        self._disabled_idx = np.flatnonzero(dead)
+        self.mass = np.full(N, float(mass))
+        # Action vector -> force: u = sensitivity * sign * (a1 - a2, a3 - a4).
+        A = np.zeros((5, 2))
+        sign = 1.0 if ph.convention == "mpe" else -1.0
+        A[1, 0], A[2, 0], A[3, 1], A[4, 1] = sign, -sign, sign, -sign
+        self.act_to_force = A * self.sensitivity
+        """``[5, 2]``: u_i = a_i[:5] @ act_to_force (for reference; the step uses the planar form)."""
+        # dv[k] = A_dt[k] @ a[:5] (dt folded in): one matmul maps every agent's action of every world.
+        self._A_dt = np.ascontiguousarray(self.act_to_force.T * ph.dt)  # [2, 5]
+        self._inv_mass = (1.0 / self.mass)[:, None]  # [N, 1]
+        self._unit_mass = bool(np.all(self.mass == 1.0))
+        # Per-agent factor on the action's velocity change: 1 / mass, 0 for a disabled agent; None = all 1.
+        scale = self._inv_mass * ~dead[:, None]
+        self._act_scale = None if (self._unit_mass and not dead.any()) else scale
+        if pairs:
+            self.set_pairs()
+
+    def set_landmark_area(self, landmark_range: float, offset: tuple[float, float]) -> None:
+        """Where resets place landmarks: uniformly in ``offset +- landmark_range`` per axis."""
+        self.landmark_range = float(landmark_range)
+        self.landmark_offset = (float(offset[0]), float(offset[1]))
+
     def set_obstacles(self, positions: np.ndarray, radius: float, penalty: float, push_all: bool) -> None:
         """Activate the first ``len(positions)`` obstacle slots at ``positions [k, 2]`` in every world."""
         N, L, k = self.N, self.L, len(positions)
@@ -260,7 +312,7 @@ class BatchedWorld(KeepsViews):
         cost = np.zeros((N, self.T))
         for p, (a, b) in enumerate(touch):
             if b < N:
-                cost[a, p] = cost[b, p] = 1.0
+                cost[a, p] = cost[b, p] = self.collision_penalty
             else:
                 cost[a, p] = self.obstacle_penalty
         self._touch_cost = cost
@@ -287,17 +339,17 @@ class BatchedWorld(KeepsViews):
         dv = self._dv
         if ph.convention == "mpe":
             np.matmul(self._A_dt, move.T[:5].reshape(5, -1), out=dv.reshape(2, -1))
-            if not self._unit_mass:
-                dv *= self._inv_mass
+            if self._act_scale is not None:
+                dv *= self._act_scale
         else:
             # mpe2's own arithmetic and rounding: u = float32(a2 - a1, a4 - a3) (its actions are
             # float32), then u * sensitivity, / mass, * dt in float64 (docs/design-choices.md §Physics).
             m = move.T[:5].astype(np.float32, copy=False)  # [5, N, W]
             np.subtract(m[2], m[1], out=dv[0], dtype=np.float32, casting="unsafe")
             np.subtract(m[4], m[3], out=dv[1], dtype=np.float32, casting="unsafe")
-            dv *= ph.sensitivity
-            if not self._unit_mass:
-                dv *= self._inv_mass
+            dv *= self.sensitivity
+            if self._act_scale is not None:
+                dv *= self._act_scale
             dv *= ph.dt
         if self.P:
             # Soft contact over the precomputed pairs: |F| = c * k * softplus((d_min - d) / k),
@@ -312,20 +364,34 @@ class BatchedWorld(KeepsViews):
             dv += self._push_inc @ fp
         Vp, Pa, tmp = self.Vp, self.Pp[:, : self.N], self._tmp
         if ph.convention == "mpe":
-            # Semi-implicit Euler: damp, add the force, then move with the new velocity.
-            Vp *= 1.0 - ph.damping
+            # Semi-implicit Euler: damp, add the force, cap the speed, then move with the new velocity.
+            Vp *= self._keep
             Vp += dv
+            if self.max_speed is not None:
+                self._cap_speed()
             np.multiply(Vp, ph.dt, out=tmp)
             Pa += tmp
         else:
             # mpe2 v3: move with the old velocity first.
             np.multiply(Vp, ph.dt, out=tmp)
             Pa += tmp
-            Vp *= 1.0 - ph.damping
+            Vp *= self._keep
             Vp += dv
+            if self.max_speed is not None:
+                self._cap_speed()
         if say is not None and not self.silent:
             self.Cp[...] = say.T
+            if self._disabled_idx.size:
+                self.Cp[:, self._disabled_idx] = 0.0
         self.refresh()
+
+    def _cap_speed(self) -> None:
+        """MPE's speed limit: a velocity faster than ``max_speed`` becomes ``v / |v| * max_speed``."""
+        Vp = self.Vp
+        speed = np.sqrt(np.square(Vp[0]) + np.square(Vp[1]))  # [N, W]
+        over = speed > self.max_speed
+        if over.any():
+            Vp[:, over] = Vp[:, over] / speed[over] * self.max_speed
 
     def touching(self) -> np.ndarray:
         """Contact cost per agent, float64 ``[N, W]`` (other agents touching + penalty per touched obstacle)."""

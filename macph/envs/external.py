@@ -23,13 +23,21 @@ The trainer sees what it sees of a built-in scenario (``spec``, ``reset(episode)
 - **Seeds**: copy w is reset with ``seed_for(base_seed, w, episode)`` at every episode, so an episode is
   reproducible from the config alone (the env is rebuilt, never pickled) and action-space sampling is
   never used.
+- **Phases** (a non-stationary env): with ``change_points`` and either ``phases`` (one ``env_kwargs``
+  override mapping per phase) or ``env_change`` (``f(env, k)``), ``reset(episode)`` puts every copy into
+  the phase of ``episode`` at that episode boundary, as ``VecEnv`` does: phase k's copies are rebuilt with
+  ``{**env_kwargs, **phases[k]}``, or ``f(env, k)`` is called on each copy (also phase 0's, right after it
+  is built). The agents are never told. The phase follows from the episode index alone, so a resumed run
+  lands in the right one. Every phase must keep the agents and their spaces (checked for every phase when
+  the env is built, and again at each switch).
 """
 
 from __future__ import annotations
 
 import importlib
+import json
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -284,9 +292,23 @@ def describe_spaces(agents: list[AgentSpace]) -> list[dict[str, Any]]:
     return [a.describe() for a in agents]
 
 
+def _space_signature(sp: AgentSpace) -> tuple:
+    """What must stay the same across phases: the agent's padded sizes and its action mapping."""
+    box = (sp.low.tolist(), sp.high.tolist(), str(np.dtype(sp.dtype))) if sp.act_kind == "box" else None  # type: ignore[union-attr]
+    return (sp.name, sp.obs_size, sp.obs_flatten, sp.act_kind, sp.act_size, sp.act_start, box)
+
+
+def _callable_name(f: Any) -> str:
+    return f if isinstance(f, str) else getattr(f, "__module__", "?") + ":" + getattr(f, "__qualname__", repr(f))
+
+
 # ---------------------------------------------------------------------------------------------- the env
 _WARNED: set[tuple[str, int]] = set()
 """(env, episode_length) pairs whose early truncation was already reported in this process."""
+
+_PHASES_CHECKED: set[str] = set()
+"""Non-stationary env configurations whose every phase was already checked in this process (greedy
+evaluation builds its worlds anew at every evaluation point)."""
 
 
 class ExternalVecEnv:
@@ -297,6 +319,9 @@ class ExternalVecEnv:
     episode_length: steps per episode; None = the env's own ``max_cycles`` (or ``max_steps``).
     reward: ``own`` or ``team``. render_mode: passed (with ``env_kwargs``) to copy ``render_world`` only.
     log: where the one-time truncation warning goes (stderr by default).
+    change_points: episodes at which phases 1, 2, ... start (strictly increasing ints > 0); with ``phases``
+    (``len(change_points) + 1`` override mappings of ``env_kwargs``) or ``env_change`` (``module:callable``
+    or a callable, ``f(env, phase_index)``), see "Phases" in the module docstring.
     """
 
     def __init__(
@@ -310,6 +335,9 @@ class ExternalVecEnv:
         render_mode: str | None = None,
         render_world: int = 0,
         log: Callable[[str], None] | None = None,
+        phases: Sequence[Mapping[str, Any]] | None = None,
+        change_points: Sequence[int] = (),
+        env_change: str | Callable[[Any, int], Any] | None = None,
     ) -> None:
         if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an int >= 1, got {num_worlds!r}")
@@ -322,17 +350,21 @@ class ExternalVecEnv:
             self.ref = str(env)
             factory = load_env_factory(self.ref)
         self.env_kwargs = dict(env_kwargs or {})
+        self._factory = factory
+        self._setup_phases(phases, change_points, env_change)
         self.num_worlds = int(num_worlds)
         self.seed = int(seed)
         self.reward = reward
         self.name = self.ref
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
         self.render_world = int(render_world) if render_mode is not None else -1
-        kwargs = [
-            {**self.env_kwargs, "render_mode": render_mode} if w == self.render_world else self.env_kwargs
-            for w in range(self.num_worlds)
-        ]
-        self.envs = [_build(self.ref, factory, kw) for kw in kwargs]
+        self.render_mode = render_mode
+        self.envs = self._build_copies(0)
+        self.phase_index = 0
+        """The phase the copies are in."""
+        if self.env_change is not None:
+            for env in self.envs:
+                self._change(env, 0)
         first = self.envs[0]
         self.agents: list[str] = list(first.possible_agents)
         if not self.agents:
@@ -372,6 +404,126 @@ class ExternalVecEnv:
         """float32 ``[W, N]``: per-agent terminal flags of the last ``step`` (1 = terminated at or before it)."""
         self._warned_truncation = False
         """This env has warned about an early truncation (see :data:`_WARNED`)."""
+        if len(self.change_points):
+            self._check_every_phase()
+
+    # -- phases ----------------------------------------------------------------------------------
+    def _setup_phases(
+        self,
+        phases: Sequence[Mapping[str, Any]] | None,
+        change_points: Sequence[int],
+        env_change: str | Callable[[Any, int], Any] | None,
+    ) -> None:
+        cps = tuple(change_points or ())
+        if any(isinstance(c, bool) or not isinstance(c, (int, np.integer)) for c in cps):
+            raise ConfigError(f"change_points must hold ints, got {list(cps)}")
+        if any(c <= 0 for c in cps) or any(b <= a for a, b in zip(cps, cps[1:])):
+            raise ConfigError(f"change_points must be positive and strictly increasing, got {list(cps)}")
+        if phases is not None and env_change is not None:
+            raise ConfigError("phases (env_phases) and env_change exclude each other; give one")
+        if cps and phases is None and env_change is None:
+            raise ConfigError(
+                f"change_points {list(cps)} need what changes at them: phases (env_kwargs per phase) or env_change"
+            )
+        if phases is not None:
+            phases = tuple(dict(p) for p in phases)
+            if len(phases) != len(cps) + 1:
+                raise ConfigError(
+                    f"env_phases gives {len(phases)} phase(s) for change_points {list(cps)}: give "
+                    f"len(change_points) + 1 = {len(cps) + 1}"
+                )
+            for k, p in enumerate(phases):
+                if "render_mode" in p:
+                    raise ConfigError(f"env_phases[{k}] sets render_mode, which macph chooses (render)")
+        self.change_points = np.asarray(cps, dtype=np.int64)
+        """int64 ``[K]``: episodes at which phases 1..K start."""
+        self.phases: tuple[dict[str, Any], ...] | None = phases
+        """One ``env_kwargs`` override per phase, or None."""
+        self.env_change_ref = None if env_change is None else _callable_name(env_change)
+        self.env_change: Callable[[Any, int], Any] | None = None
+        if env_change is not None:
+            self.env_change = load_env_factory(env_change) if isinstance(env_change, str) else env_change
+            if not callable(self.env_change):
+                raise ConfigError(f"env_change must be a callable f(env, phase_index), got {env_change!r}")
+
+    @property
+    def n_phases(self) -> int:
+        """Number of phases (1 for a stationary env)."""
+        return len(self.change_points) + 1
+
+    def phase_at(self, episode: int) -> int:
+        """Index of the phase that holds in ``episode``."""
+        return int(np.searchsorted(self.change_points, int(episode), side="right"))
+
+    def phase_kwargs(self, k: int) -> dict[str, Any]:
+        """The keyword arguments phase ``k``'s copies are built with: ``{**env_kwargs, **phases[k]}``."""
+        return {**self.env_kwargs, **self.phases[k]} if self.phases is not None else dict(self.env_kwargs)
+
+    def _build_copies(self, k: int) -> list[Any]:
+        base = self.phase_kwargs(k)
+        return [
+            _build(
+                self.ref, self._factory, {**base, "render_mode": self.render_mode} if w == self.render_world else base
+            )
+            for w in range(self.num_worlds)
+        ]
+
+    def _change(self, env: Any, k: int) -> None:
+        try:
+            self.env_change(env, k)  # type: ignore[misc]
+        except Exception as exc:  # noqa: BLE001 - the user's callable may raise anything
+            raise ConfigError(
+                f"env_change {self.env_change_ref}(env, {k}) raised {type(exc).__name__}: {exc}"
+            ) from None
+
+    def _check_spaces(self, env: Any, k: int) -> list[AgentSpace]:
+        """The agents and spaces of ``env`` in phase ``k``, refused unless they are phase 0's."""
+        how = f"env_kwargs {self.phase_kwargs(k)}" if self.phases is not None else f"env_change {self.env_change_ref}"
+        agents = list(env.possible_agents)
+        if agents != self.agents:
+            raise ConfigError(
+                f"env {self.ref} in phase {k} ({how}) has possible_agents {agents}, phase 0 has {self.agents}; "
+                f"the agents must stay the same across phases"
+            )
+        spaces = [_agent_space(env, a) for a in agents]
+        for old, new in zip(self.spaces, spaces):
+            if _space_signature(old) != _space_signature(new):
+                raise ConfigError(
+                    f"env {self.ref} in phase {k} ({how}) changes agent {old.name!r}'s spaces "
+                    f"({old.describe()} in phase 0, {new.describe()} in phase {k}); observation and action "
+                    f"spaces must stay the same across phases"
+                )
+        return spaces
+
+    def _check_every_phase(self) -> None:
+        """Build one probe copy per later phase and check its agents and spaces (once per process)."""
+        key = json.dumps([self.ref, self.env_kwargs, self.phases, self.env_change_ref], sort_keys=True, default=repr)
+        if key in _PHASES_CHECKED:
+            return
+        for k in range(1, self.n_phases):
+            if self.phases is not None and self.phase_kwargs(k) == self.phase_kwargs(0):
+                continue
+            probe = _build(self.ref, self._factory, self.phase_kwargs(k if self.phases is not None else 0))
+            try:
+                if self.env_change is not None:
+                    self._change(probe, k)
+                self._check_spaces(probe, k)
+            finally:
+                _close(probe)
+        _PHASES_CHECKED.add(key)
+
+    def _enter_phase(self, k: int) -> None:
+        """Put every copy into phase ``k`` (an episode boundary): rebuild them, or call ``env_change``."""
+        if k == self.phase_index:
+            return
+        if self.env_change is not None:
+            for env in self.envs:
+                self._change(env, k)
+        elif self.phase_kwargs(k) != self.phase_kwargs(self.phase_index):
+            self.close()
+            self.envs = self._build_copies(k)
+        self.spaces = self._check_spaces(self.envs[0], k)
+        self.phase_index = k
 
     # -- interface -------------------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
@@ -382,6 +534,15 @@ class ExternalVecEnv:
             "reward": self.reward,
             "agents": describe_spaces(self.spaces),
             "env_episode_limit": self.env_limit,
+            **(
+                {
+                    "change_points": self.change_points.tolist(),
+                    "env_phases": None if self.phases is None else [dict(p) for p in self.phases],
+                    "env_change": self.env_change_ref,
+                }
+                if len(self.change_points) or self.phases is not None or self.env_change is not None
+                else {}
+            ),
         }
 
     def _write_obs(self, w: int, i: int, value: Any) -> None:
@@ -400,8 +561,12 @@ class ExternalVecEnv:
         self._obs[w, i, sp.obs_size :] = 0.0
 
     def reset(self, episode: int = 0) -> np.ndarray:
-        """Start episode ``episode`` in every copy (copy w seeded with ``seed_for(seed, w, episode)``);
-        returns obs float32 ``[W, N, obs_dim]`` (zero-padded)."""
+        """Start episode ``episode`` in every copy (copy w seeded with ``seed_for(seed, w, episode)``), in the
+        phase of ``episode``; returns obs float32 ``[W, N, obs_dim]`` (zero-padded)."""
+        self._enter_phase(self.phase_at(episode))
+        return self._reset_copies(episode)
+
+    def _reset_copies(self, episode: int) -> np.ndarray:
         self.episode = int(episode)
         self.t = 0
         self._obs[...] = 0.0
@@ -417,10 +582,13 @@ class ExternalVecEnv:
         self.last_dones[self._gone] = 1.0
         return self._obs.copy()
 
-    def reset_evaluation(self, k: int) -> np.ndarray:
-        """Start the k-th greedy evaluation episode: ``reset(k)`` (the env has no phases, so evaluation
-        episodes are numbered from 0 and are the same at every evaluation point)."""
-        return self.reset(k)
+    def reset_evaluation(self, k: int, phase_episode: int | None = None) -> np.ndarray:
+        """Start the k-th greedy evaluation episode, seeded as episode ``k`` (so evaluation episodes are
+        numbered from 0 and are the same at every evaluation point), in the phase of ``phase_episode``
+        (None: the phase the copies are in)."""
+        if phase_episode is not None:
+            self._enter_phase(self.phase_at(phase_episode))
+        return self._reset_copies(k)
 
     def env_action(self, i: int, soft: np.ndarray) -> Any:
         """What the env receives for agent ``i`` from its soft action vector ``[act_dim]``."""

@@ -127,6 +127,9 @@ class Scenario(KeepsViews):
         N, L, W = world.N, world.L, world.W
         u = rng.uniform(-1.0, 1.0, 2 * (N + L)).reshape(W, N + L, 2)
         world.pos[:, : N + L] = u
+        if world.landmark_range != 1.0 or world.landmark_offset != (0.0, 0.0):
+            # a phase's landmark area: the same draws, mapped from [-1, 1) onto offset +- range
+            world.pos[:, N : N + L] = np.asarray(world.landmark_offset) + world.landmark_range * u[:, N:]
         world.Vp[...] = 0.0
         world.Cp[...] = 0.0
         world.refresh()

@@ -24,6 +24,17 @@ def _bad(field_name: str, value: Any, why: str) -> ValueError:
     return ValueError(f"{field_name} {why}, got {value!r}")
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_number(name: str, value: Any, lo: float, strict: bool, what: str | None = None) -> None:
+    """``value`` is a finite number ``> lo`` (strict) or ``>= lo``."""
+    ok = _is_number(value) and math.isfinite(value) and (value > lo if strict else value >= lo)
+    if not ok:
+        raise _bad(name, value, f"must be {what or ('a finite number ' + ('> ' if strict else '>= ') + f'{lo:g}')}")
+
+
 @dataclass(frozen=True)
 class Phase:
     """Hidden parameters of the world between two change points."""
@@ -43,6 +54,28 @@ class Phase:
     obstacles_push_all: bool = True
     """True: obstacles push every agent (also communication agents, which pass through each other).
     False: they push only agents that collide with each other (navigation); the penalty still counts."""
+    damping: float = 0.25
+    """Change kind, dynamics: fraction of every agent's velocity lost per step, in [0, 1]; MPE's 0.25."""
+    mass: float = 1.0
+    """Change kind, dynamics: mass of every agent (> 0); action and contact forces are divided by it; MPE's 1."""
+    accel: float = 5.0
+    """Change kind, dynamics: action-to-force gain of every agent (>= 0), MPE's ``sensitivity``: 5, what MPE
+    uses when ``agent.accel`` is None, as it is in both scenarios."""
+    max_speed: float | None = None
+    """Change kind, dynamics: speed limit of every agent (> 0); a faster velocity is scaled down to it right
+    after the force is added (MPE's rule); None = unlimited (both scenarios)."""
+    landmark_range: float = 1.0
+    """Change kind, landmarks: at every reset landmarks are drawn uniformly in ``landmark_offset +- landmark_range``
+    per axis (>= 0); MPE's +-1 around the origin. Agents keep [-1, 1]^2."""
+    landmark_offset: tuple[float, float] = (0.0, 0.0)
+    """Change kind, landmarks: centre ``(x, y)`` of the square landmarks are drawn in."""
+    collision_penalty: float = 1.0
+    """Change kind, reward: cost to an agent for each other agent it touches in a step (>= 0); navigation's
+    r_i has -1 per such collision, this weight replaces the 1. Communication agents never collide: keep 1."""
+    disabled_agents: tuple[int, ...] = ()
+    """Change kind, actuators: agents (indices) whose actions have no effect in this phase: no action force
+    (damping and contact forces still act on them) and no message (a speaker's comm state stays 0). They
+    still observe and are rewarded as usual."""
 
     def __post_init__(self) -> None:
         if isinstance(self.n_obstacles, bool) or not isinstance(self.n_obstacles, (int, np.integer)):
@@ -60,6 +93,33 @@ class Phase:
         for name in ("visible", "obstacles_push_all"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise _bad(f"Phase.{name}", getattr(self, name), "must be a bool")
+        for name, lo, strict in (("damping", 0.0, False), ("mass", 0.0, True), ("accel", 0.0, False)):
+            _check_number(f"Phase.{name}", getattr(self, name), lo, strict)
+        if self.damping > 1:
+            raise _bad("Phase.damping", self.damping, "must be in [0, 1]")
+        if self.max_speed is not None:
+            _check_number("Phase.max_speed", self.max_speed, 0.0, True, "a finite number > 0 or None")
+        _check_number("Phase.landmark_range", self.landmark_range, 0.0, False)
+        _check_number("Phase.collision_penalty", self.collision_penalty, 0.0, False)
+        offset = self.landmark_offset
+        if (
+            isinstance(offset, (str, bytes))
+            or not isinstance(offset, (tuple, list, np.ndarray))
+            or len(offset) != 2
+            or not all(_is_number(v) and math.isfinite(v) for v in offset)
+        ):
+            raise _bad("Phase.landmark_offset", offset, "must be a pair (x, y) of finite numbers")
+        object.__setattr__(self, "landmark_offset", (float(offset[0]), float(offset[1])))
+        disabled = self.disabled_agents
+        if isinstance(disabled, (str, bytes)) or not isinstance(disabled, (tuple, list, np.ndarray)):
+            raise _bad("Phase.disabled_agents", disabled, "must be a list of agent indices")
+        if not all(
+            not isinstance(i, (bool, np.bool_)) and isinstance(i, (int, np.integer)) and i >= 0 for i in disabled
+        ):
+            raise _bad("Phase.disabled_agents", disabled, "must hold agent indices (ints >= 0)")
+        if len(set(int(i) for i in disabled)) != len(disabled):
+            raise _bad("Phase.disabled_agents", disabled, "must not name an agent twice")
+        object.__setattr__(self, "disabled_agents", tuple(sorted(int(i) for i in disabled)))
         if self.positions is not None:
             try:
                 arr = np.asarray(self.positions, dtype=np.float64).reshape(-1, 2)
@@ -83,6 +143,14 @@ class Phase:
             "visible": bool(self.visible),
             "contact_penalty": float(self.contact_penalty),
             "obstacles_push_all": bool(self.obstacles_push_all),
+            "damping": float(self.damping),
+            "mass": float(self.mass),
+            "accel": float(self.accel),
+            "max_speed": None if self.max_speed is None else float(self.max_speed),
+            "landmark_range": float(self.landmark_range),
+            "landmark_offset": list(self.landmark_offset),
+            "collision_penalty": float(self.collision_penalty),
+            "disabled_agents": list(self.disabled_agents),
         }
 
     @classmethod
@@ -95,6 +163,9 @@ class Phase:
         d = dict(d)
         if d.get("positions") is not None:
             d["positions"] = tuple(tuple(p) for p in d["positions"])
+        for name in ("landmark_offset", "disabled_agents"):
+            if isinstance(d.get(name), list):
+                d[name] = tuple(d[name])
         return cls(**d)
 
 

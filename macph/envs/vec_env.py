@@ -11,7 +11,7 @@ from .core import CONVENTIONS, BatchedWorld, CounterRNG, PhysicsConfig
 from .scenarios import SCENARIOS, Scenario
 from .schedule import Phase, Schedule, paper_schedule
 
-__all__ = ["SCENARIO_NAMES", "WorldState", "VecEnv", "make_vec_env", "original_view"]
+__all__ = ["SCENARIO_NAMES", "WorldState", "VecEnv", "check_phases", "make_vec_env", "original_view"]
 
 SCENARIO_NAMES = ("navigation", "communication", "navigation-ns", "communication-ns")
 """Valid ``scenario`` arguments of :func:`make_vec_env`."""
@@ -96,6 +96,7 @@ class VecEnv:
         self.num_worlds = int(num_worlds)
         self.seed = int(seed)
         self.physics = PhysicsConfig(convention=convention)
+        check_phases(self.schedule.phases, scenario)
         self.world: BatchedWorld = scenario.make_world(self.num_worlds, self.schedule.max_obstacles, self.physics)
         visible_slots = self.schedule.max_obstacles if self.schedule.any_visible else 0
         scenario.bind(self.world, visible_slots)
@@ -119,9 +120,13 @@ class VecEnv:
 
     # -- phases ------------------------------------------------------------------------------------
     def _configure_phase(self, k: int) -> None:
-        ph = self.schedule.phases[k]
+        ph, w = self.schedule.phases[k], self.world
+        # the change kinds first: set_obstacles rebuilds the contact pairs (mass, collision penalty)
+        w.collision_penalty = float(ph.collision_penalty)
+        w.set_dynamics(ph.damping, ph.mass, ph.accel, ph.max_speed, ph.disabled_agents, pairs=False)
+        w.set_landmark_area(ph.landmark_range, ph.landmark_offset)
         pos = self.schedule.obstacle_positions(k) if ph.n_obstacles else np.zeros((0, 2))
-        self.world.set_obstacles(pos, ph.radius, ph.contact_penalty, ph.obstacles_push_all)
+        w.set_obstacles(pos, ph.radius, ph.contact_penalty, ph.obstacles_push_all)
         self.scenario.set_obstacle_view(self.world, ph.visible)
         self.phase_index = k
 
@@ -233,6 +238,23 @@ class VecEnv:
         """Observations and rewards of the current state, without stepping (as ``step`` would report them)."""
         obs = self.scenario.observe(self.world)
         return obs, self.scenario.reward(self.world, self.convention, self.local_ratio)
+
+
+def check_phases(phases: tuple[Phase, ...] | list[Phase], scenario: Scenario) -> None:
+    """Refuse phases that do not fit ``scenario``: a disabled agent it does not have, or a collision
+    penalty for agents that never collide (communication), which would change nothing."""
+    for k, ph in enumerate(phases):
+        bad = [i for i in ph.disabled_agents if i >= scenario.n_agents]
+        if bad:
+            raise ValueError(
+                f"phase {k}: disabled_agents {list(ph.disabled_agents)} names agent(s) {bad}, but "
+                f"{scenario.name} has {scenario.n_agents} agents (0..{scenario.n_agents - 1})"
+            )
+        if ph.collision_penalty != 1.0 and not scenario.agents_collide:
+            raise ValueError(
+                f"phase {k}: collision_penalty={ph.collision_penalty} would change nothing: "
+                f"{scenario.name} agents never collide with each other"
+            )
 
 
 def make_vec_env(
