@@ -147,7 +147,7 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
     if not 0 <= run_index < cfg.runs:
         raise ConfigError(f"--run-index must be in 0..{cfg.runs - 1}, got {run_index}")
     if cfg.env is not None:
-        return [_render_external(trainer, Path(out_dir), seed, run_index)]
+        return _render_external(trainer, Path(out_dir), seed, run_index)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -165,9 +165,10 @@ def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_inde
     return paths
 
 
-def _render_external(trainer: Trainer, out_dir: Path, seed: int, run_index: int) -> Path:
-    """``episode-phase0.gif``: one greedy episode of a third-party env, drawn by its own
-    ``render_mode="rgb_array"`` (only the shown copy is built with it); refused when it has none."""
+def _render_external(trainer: Trainer, out_dir: Path, seed: int, run_index: int) -> list[Path]:
+    """``episode-phase<k>.gif``: one greedy episode of a third-party env per phase (one for a stationary
+    env), drawn by its own ``render_mode="rgb_array"`` (only the shown copy is built with it); refused when
+    it has none."""
     from macph.envs.render import save_gif
 
     cfg = trainer.cfg
@@ -175,13 +176,17 @@ def _render_external(trainer: Trainer, out_dir: Path, seed: int, run_index: int)
         env = make_env(cfg, num_worlds=cfg.runs, seed=seed, render_mode="rgb_array", render_world=run_index)
     except ConfigError as exc:
         raise ConfigError(f"render: {cfg.env} cannot be built with render_mode='rgb_array' ({exc})") from None
+    episodes = []
     try:
-        obs = env.reset(0)
-        frames = [env.render()]
-        for _ in range(cfg.episode_length):
-            obs, _, _ = env.step(trainer.learner.act(obs, explore=False))
-            frames.append(env.render())
+        for ph in range(len(cfg.resolved_change_points) + 1):
+            ep, _ = _phase_episode(cfg, ph, 0)
+            obs = env.reset_evaluation(0, phase_episode=ep)  # the same seeded episode in every phase
+            frames = [env.render()]
+            for _ in range(cfg.episode_length):
+                obs, _, _ = env.step(trainer.learner.act(obs, explore=False))
+                frames.append(env.render())
+            episodes.append(frames)
     finally:
         env.close()
     out_dir.mkdir(parents=True, exist_ok=True)
-    return save_gif(frames, out_dir / "episode-phase0.gif")
+    return [save_gif(frames, out_dir / f"episode-phase{ph}.gif") for ph, frames in enumerate(episodes)]

@@ -20,10 +20,6 @@ from macph.training.config import TrainConfig
 
 __all__ = ["available_bytes", "check_memory", "estimate_bytes", "replay_reserve_bytes", "total_bytes"]
 
-_OBSTACLE_SLOTS = 2
-"""Obstacle slots of the non-stationary worlds (paper: two obstacles)."""
-
-
 def available_bytes() -> int | None:
     """``MemAvailable`` of ``/proc/meminfo`` (Linux), else physical memory, else None."""
     try:
@@ -58,7 +54,8 @@ def _sizes(cfg: TrainConfig, spec: EnvSpec | None) -> tuple[int, int, int, int]:
     if spec is not None:
         return spec.n_agents, spec.obs_dim, spec.act_dim, 0
     sc = Navigation(cfg.n_agents) if cfg.base_scenario == "navigation" else Communication()
-    entities = sc.n_agents + sc.n_landmarks + (_OBSTACLE_SLOTS if cfg.non_stationary else 0)
+    slots = max((p.n_obstacles for p in cfg.resolved_phases), default=0)  # obstacle slots (paper: two)
+    entities = sc.n_agents + sc.n_landmarks + slots
     return sc.n_agents, sc.base_obs_dim, sum(sc.act_heads), entities
 
 
