@@ -85,6 +85,7 @@ class ParamNoiseExploration:
         cfg: ApsnConfig,
         actor_params: Sequence[Tensor],
         activation: str = "relu",
+        act_mask: Tensor | None = None,
     ) -> None:
         self.heads = tuple(heads)
         self.activation = activation
@@ -92,6 +93,9 @@ class ParamNoiseExploration:
         self.R, self.N = num_runs, n_agents
         self.gen = generator
         self.cfg = cfg
+        self.real = None if act_mask is None else act_mask.to(torch.float32)
+        """float ``[G, 1, act_dim]``: 1 on real action slots, 0 on padded ones (a third-party env's agents with
+        fewer actions); the distance averages over real slots only. None: every slot is real."""
         # σ_0 and σ_des may be per run (ApsnConfig): [R, 1] columns broadcast over the run's groups
         device = actor_params[0].device
         sigma0 = torch.tensor(per_run(cfg.sigma0, num_runs, "learner.apsn.sigma0"), dtype=torch.float32, device=device)
@@ -144,7 +148,10 @@ class ParamNoiseExploration:
         else:  # "sample": the acted actions, one Gumbel noise for both
             u = torch.rand(clean.shape, generator=self.gen, device=clean.device)
             diff = gumbel_softmax(clean, self.heads, u) - gumbel_softmax(noisy, self.heads, u)
-        return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
+        if self.real is None:
+            return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
+        per_slot = (diff.square() * self.real).sum(dim=(1, 2)) / (self.real.sum(dim=(1, 2)) * diff.shape[1])
+        return per_slot.sqrt().reshape(self.R, self.N)
 
     @torch.no_grad()
     def adapt(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> dict[str, Tensor]:
@@ -184,10 +191,14 @@ def make_exploration(
     n_agents: int,
     generator: torch.Generator,
     actor_params: Sequence[Tensor],
+    act_mask: Tensor | None = None,
 ) -> GumbelExploration | ParamNoiseExploration:
-    """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch)."""
+    """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch);
+    ``act_mask`` bool ``[G, 1, act_dim]`` marks the real action slots (None: all)."""
     if cfg.exploration == "gumbel":
         return GumbelExploration(heads, num_runs, n_agents, generator, cfg.activation, cfg.apsn.layer_norm)
     if cfg.exploration == "param_noise":
-        return ParamNoiseExploration(heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation)
+        return ParamNoiseExploration(
+            heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation, act_mask
+        )
     raise ValueError(f"LearnerConfig.exploration must be 'gumbel' or 'param_noise', got {cfg.exploration!r}")

@@ -377,7 +377,7 @@ class Learner:
 
         self.gen = torch.Generator(device=self.device)
         self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
-        self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor)
+        self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor, self._act_mask)
         self.n_updates = 0
         self.n_actor_updates = 0
         self._last_actor_loss = torch.zeros(self.R, self.N, device=self.device)

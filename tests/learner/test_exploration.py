@@ -215,3 +215,22 @@ def test_per_run_sigma_must_give_one_value_per_run(spec):
         Learner(make_preset("map", apsn={"sigma0": (0.1, 0.2, 0.3)}), spec, 2, 0)
     with pytest.raises(ValueError, match="one per run"):
         make_preset("map", apsn={"sigma_des": (0.1, -1.0)})
+
+
+def test_apsn_distance_averages_over_real_action_slots_only():
+    from macph.spec import EnvSpec
+
+    # agent 1 has 3 real actions of 5: its distance must equal the RMS over those 3 slots
+    masked = EnvSpec(n_agents=2, obs_dim=6, act_heads=(5,), act_mask=((True,) * 5, (True, True, True, False, False)))
+    L = Learner(make_preset("map"), masked, 1, 0)
+    obs = torch.randn(2, 32, 6)
+    state = L.gen.get_state()
+    d = L.exploration.distance(L.actor, obs)
+    L.gen.set_state(state)
+    fresh = [torch.empty_like(p) for p in L.actor]
+    L.exploration._perturb_into(L.actor, fresh)
+    clean = torch.softmax(mlp_forward([p.detach() for p in L.actor], obs), -1)
+    noisy = torch.softmax(mlp_forward(fresh, obs), -1)
+    diff = (clean - noisy).square()
+    expected = torch.stack([diff[0].mean().sqrt(), diff[1, :, :3].mean().sqrt()])
+    torch.testing.assert_close(d.reshape(-1), expected, rtol=1e-5, atol=1e-7)
