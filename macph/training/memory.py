@@ -20,6 +20,7 @@ from macph.training.config import TrainConfig
 
 __all__ = ["available_bytes", "check_memory", "estimate_bytes", "replay_reserve_bytes", "total_bytes"]
 
+
 def available_bytes() -> int | None:
     """``MemAvailable`` of ``/proc/meminfo`` (Linux), else physical memory, else None."""
     try:
