@@ -101,8 +101,8 @@ def update_flops(learner: Learner, buf) -> float:
     return float(fc.get_total_flops()) / k
 
 
-def bench(name: str, R: int, buffers: dict, iters: int) -> dict:
-    cfg = make_preset(name, replay={"capacity": CAPACITY})
+def bench(name: str, R: int, buffers: dict, iters: int, precision: str = "fp32") -> dict:
+    cfg = make_preset(name, replay={"capacity": CAPACITY}, precision=precision)
     key = (cfg.replay.kind, R)
     if key not in buffers:
         buffers[key] = make_filled_buffer(cfg.replay, R)
@@ -152,6 +152,7 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=15)
     ap.add_argument("--presets", default=",".join(PRESETS))
     ap.add_argument("--runs", default="1,5")
+    ap.add_argument("--precision", default="fp32", help="learner.precision values to time side by side, e.g. fp32,bf16")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -163,23 +164,26 @@ def main() -> None:
     rates = {R: 0.0 for R in runs}
     rows = []
     buffers: dict = {}
+    precisions = args.precision.split(",")
     for name in args.presets.split(","):
         for R in runs:
-            rates[R] = max(rates[R], matmul_rate(R, reps=10))
-            r = bench(name, R, buffers, args.iters)
-            rates[R] = max(rates[R], matmul_rate(R, reps=10))
-            rows.append((name, R, r))
-            print(f"  {name} R={R}: median {r['median_ms']:.1f} ms", file=sys.stderr, flush=True)
+            for prec in precisions:  # side by side, so their ratio is measured under the same load
+                rates[R] = max(rates[R], matmul_rate(R, reps=10))
+                r = bench(name, R, buffers, args.iters, prec)
+                rates[R] = max(rates[R], matmul_rate(R, reps=10))
+                label = name if prec == "fp32" else f"{name}/{prec}"
+                rows.append((label, R, r))
+                print(f"  {label} R={R}: median {r['median_ms']:.1f} ms", file=sys.stderr, flush=True)
     for R in runs:
         print(f"best measured bmm rate at R={R} (G={3 * R} groups): {rates[R]:.1f} GFLOP/s")
     print()
     print(
-        f"{'preset':<10} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}"
+        f"{'preset':<12} {'R':>2} {'median ms':>10} {'min ms':>8} {'buffer ms':>10} {'GFLOP':>7} {'ideal ms':>9} {'eff':>5}"
     )
     for name, R, r in rows:
         ideal = r["gflop"] / rates[R] * 1e3
         print(
-            f"{name:<10} {R:>2} {r['median_ms']:>10.1f} {r['min_ms']:>8.1f} {r['buffer_ms']:>10.1f} "
+            f"{name:<12} {R:>2} {r['median_ms']:>10.1f} {r['min_ms']:>8.1f} {r['buffer_ms']:>10.1f} "
             f"{r['gflop']:>7.2f} {ideal:>9.1f} {ideal / r['median_ms']:>5.0%}"
         )
     print("\nacting (Learner.act, one world per run), best of 3 x 2000 calls:")

@@ -17,7 +17,8 @@ within float32 rounding where the order of operations differs) in values and gra
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import Tensor
@@ -102,9 +103,15 @@ def bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
     return ACTIVATIONS[activation](z.add_(b))
 
 
-def mlp_forward_fast(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str) -> Tensor:
-    """The float32 forward pass of :func:`macph.learner.networks.mlp_forward` (same arguments, ``parts``
-    a tuple): whole batch with autograd, row chunks of :data:`CHUNK_ROWS` without."""
+def mlp_forward_fast(
+    parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype | None = None
+) -> Tensor:
+    """The forward pass of :func:`macph.learner.networks.mlp_forward` (same arguments, ``parts`` a tuple):
+    whole batch with autograd, row chunks of :data:`CHUNK_ROWS` without; float32, or with ``dtype`` the
+    mixed-precision layers of :func:`mlp_forward_mixed`."""
+    whole: Callable[[Sequence[Tensor], Sequence[Tensor], str], Tensor] = (
+        _mlp_forward_whole if dtype is None else functools.partial(mlp_forward_mixed, dtype=dtype)
+    )
     rows = parts[0].shape[1]
     if rows >= 2 * CHUNK_ROWS and not (torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))):
         # No autograd (targets, APSN's distance): run the layers chunk by chunk of rows, so each
@@ -113,11 +120,10 @@ def mlp_forward_fast(parts: Sequence[Tensor], params: Sequence[Tensor], activati
         # layer, so the result is the same, bit for bit; with autograd it is no faster (the
         # backward then dominates), so gradients keep the whole-batch path.
         chunks = [
-            _mlp_forward_whole([p[:, i : i + CHUNK_ROWS] for p in parts], params, activation)
-            for i in range(0, rows, CHUNK_ROWS)
+            whole([p[:, i : i + CHUNK_ROWS] for p in parts], params, activation) for i in range(0, rows, CHUNK_ROWS)
         ]
         return torch.cat(chunks, dim=1)
-    return _mlp_forward_whole(parts, params, activation)
+    return whole(parts, params, activation)
 
 
 CHUNK_ROWS = 256
@@ -158,30 +164,29 @@ def _mlp_forward_whole(parts: Sequence[Tensor], params: Sequence[Tensor], activa
 
 
 def mlp_forward_mixed(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype) -> Tensor:
-    """Mixed precision (``LearnerConfig.precision="bf16"``): the input and hidden layers' matmuls take
-    ``dtype`` (bfloat16) inputs, which the CPU's matrix units multiply with float32 accumulation; their
-    products are rounded to ``dtype`` and widened back to float32, where the bias, the activation and
-    everything else stay (master weights, gradients, Adam, losses). The output layer (64 -> 5 or 1: little
-    to gain, and it sets the Q values' precision) stays float32. Autograd casts gradients back to float32
-    through the ``.to`` calls."""
+    """Mixed precision (``LearnerConfig.precision="bf16"``): the input and hidden layers run in ``dtype``
+    (bfloat16): the input and each weight and bias are cast once, the matmuls use the CPU's matrix units
+    (float32 accumulation inside, bfloat16 results) and the hidden activations stay bfloat16, which halves
+    the memory traffic of the elementwise passes. The output layer (64 -> 5 or 1: little to gain, and it
+    sets the Q values' and logits' precision) takes the last activation back to float32. Master weights,
+    gradients (autograd casts them back through the ``.to`` calls), Adam, targets and losses stay float32.
+    ``bench/bf16_probe.py`` measured the alternatives: float32 activations with bf16 matmul inputs cost
+    more in casts than the matmuls save."""
     n = len(params) // 2
     act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
     W0, off = params[0], 0
-    acc: Tensor | None = None
+    h: Tensor | None = None
     for part in parts:
-        p = torch.bmm(part.to(dtype), W0[:, off : off + part.shape[-1]].to(dtype)).float()
-        acc = p if acc is None else acc + p
+        p = torch.bmm(part.to(dtype), W0[:, off : off + part.shape[-1]].to(dtype))
+        h = p if h is None else h + p
         off += part.shape[-1]
-    if acc is None or off != W0.shape[1]:
+    if h is None or off != W0.shape[1]:
         raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
-    h = acc + params[1]
+    h = h + params[1].to(dtype)
     for l in range(1, n):
         h = act(h)
         W, b = params[2 * l], params[2 * l + 1]
-        if l == n - 1:
-            h = torch.baddbmm(b, h, W)
-        else:
-            h = torch.bmm(h.to(dtype), W.to(dtype)).float() + b
+        h = torch.baddbmm(b, h.float(), W) if l == n - 1 else torch.bmm(h, W.to(dtype)) + b.to(dtype)
     return h
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from macph.learner.kernels import ACTIVATIONS, mlp_forward_fast, mlp_forward_layer_norm, mlp_forward_mixed
+from macph.learner.kernels import ACTIVATIONS, mlp_forward_fast, mlp_forward_layer_norm
 
 __all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators", "derived_seed"]
 
@@ -101,6 +101,5 @@ def mlp_forward(
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
     if layer_norm:
         return mlp_forward_layer_norm(parts, params, activation)
-    if matmul_dtype is not None and parts[0].shape[1] > 64:
-        return mlp_forward_mixed(parts, params, activation, matmul_dtype)
-    return mlp_forward_fast(parts, params, activation)
+    mixed = matmul_dtype is not None and parts[0].shape[1] > 64  # acting-sized inputs stay float32
+    return mlp_forward_fast(parts, params, activation, matmul_dtype if mixed else None)
