@@ -228,6 +228,43 @@ def _close(a: Any, b: Any) -> bool:
         return a == b
 
 
+WORLD_KEYS = (
+    "env",
+    "env_kwargs",
+    "env_phases",
+    "env_change",
+    "phases",
+    "n_agents",
+    "convention",
+    "episode_length",
+    "reward",
+)
+"""Config keys that define the world a run trained in besides its scenario: runs that differ in any are
+never stacked, and a world other than the built-in scenario's default gets its own table (no paper numbers)."""
+
+
+def world_label(rec: RunRecord) -> str:
+    """The table a record belongs to: its scenario (or third-party env), plus every :data:`WORLD_KEYS` value
+    that differs from :class:`~macph.training.config.TrainConfig`'s default, e.g. ``navigation [n_agents=4]``."""
+    from macph.configs import to_dict
+    from macph.training.config import TrainConfig
+
+    defaults = to_dict(TrainConfig())
+    name = str(rec.config.get("env") or rec.scenario)
+    diff = [
+        f"{k}={_compact(rec.config[k])}"
+        for k in WORLD_KEYS
+        if k != "env" and k in rec.config and rec.config[k] != defaults.get(k) and rec.config[k] not in (None, {}, [])
+    ]
+    return f"{name} [{', '.join(diff)}]" if diff else name
+
+
+def _compact(value: Any) -> str:
+    import json
+
+    return value if isinstance(value, str) else json.dumps(value, separators=(",", ":"), sort_keys=True)
+
+
 def group_records(records: Iterable[RunRecord], target: str | None = None, window: int | None = None) -> list[Group]:
     """Group records by configuration (see the module docstring); order of first appearance.
 
@@ -244,7 +281,7 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
         shared = bool(rec.get(SHARED_KEY))
         preset, custom = trained_as(rec)
         key = (
-            rec.scenario,
+            world_label(rec),
             preset,
             sweep,
             rec.change_points,
