@@ -6,6 +6,7 @@ the format has one owner. A run directory holds::
     config.yaml         the resolved TrainConfig (the run's record)
     meta.json           status, seeds, stopped runs, config digest, versions, environment
     returns.npy         float32 [R, episodes_done]: team return per run per episode
+    agent_returns.npy   float32 [R, episodes_done, N]: each agent's summed reward per run per episode
     evals.csv           one row per evaluation point (training and greedy returns)
     checkpoint.pt       the latest checkpoint (checkpoint.pt.prev: the one before)
     summary.md          a short summary, written at the end
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import IO
 
 __all__ = [
+    "AGENT_RETURNS",
     "CHECKPOINT",
     "CHECKPOINT_PREV",
     "CONFIG",
@@ -49,6 +51,7 @@ __all__ = [
 CONFIG = "config.yaml"
 META = "meta.json"
 RETURNS = "returns.npy"
+AGENT_RETURNS = "agent_returns.npy"
 EVALS = "evals.csv"
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_PREV = CHECKPOINT + ".prev"

@@ -35,8 +35,19 @@ A run directory (one configuration trained for R runs in lockstep) holds:
     array is a run in progress. Rewritten whole and atomically (temp file + ``os.replace``), so a
     reader never sees a half-written file.
 
+``agent_returns.npy`` (optional; records written before it lack it)
+    float32 ``[R, episodes_done, N]``: each agent's summed reward over the episode, the reward it learns
+    from (with several worlds per run, the mean over them), per run, in episode order; its mean over
+    agents is ``returns.npy``. The built-in scenarios (mpe convention) and a third-party env under
+    ``reward: team`` give every agent the team reward, so all N equal it there.
+    Written atomically just before ``returns.npy``: it may hold more episodes than ``returns.npy``
+    while a training writes, never fewer; it is read truncated to ``returns.npy``'s episodes.
+
 ``meta.json`` (optional)
-    Free-form JSON object (versions, wall time, host, ...). Not interpreted by the report.
+    Free-form JSON object (versions, wall time, host, ...). The report reads ``agent_names`` (a list of
+    N names, the order of ``agent_returns.npy``'s last axis; else ``external_env.agents[*].name``, else
+    ``agent_0 ..``): agents whose names share the part before the last ``_`` are a team
+    (:mod:`macph.metrics.teams`), and a run with more than one team gets a per-team table.
 """
 
 from __future__ import annotations
@@ -57,6 +68,7 @@ import yaml
 __all__ = [
     "CONFIG_FILE",
     "RETURNS_FILE",
+    "AGENT_RETURNS_FILE",
     "META_FILE",
     "DEFAULT_EVAL_EVERY",
     "default_fine_every",
@@ -69,6 +81,8 @@ __all__ = [
 ]
 
 from macph.buffers.config import PER_RUN_FIELDS  # noqa: E402 - fields that may hold one value per run
+from macph.metrics.teams import default_agent_names  # noqa: E402
+from macph.rundir import AGENT_RETURNS as AGENT_RETURNS_FILE  # noqa: E402
 from macph.rundir import CONFIG as CONFIG_FILE  # noqa: E402 - the run-directory format, one owner
 from macph.rundir import META as META_FILE  # noqa: E402
 from macph.rundir import RETURNS as RETURNS_FILE  # noqa: E402
@@ -98,6 +112,21 @@ class RunRecord:
     """float32 ``[runs, episodes_done]`` team return per run per episode."""
     meta: Mapping[str, Any] = field(default_factory=dict)
     """``meta.json`` contents, empty when absent."""
+    agent_returns: np.ndarray | None = None
+    """float32 ``[runs, episodes_done, N]`` per-agent returns (read-only), or None: no ``agent_returns.npy``
+    (every record written before it was recorded)."""
+
+    @property
+    def agent_names(self) -> tuple[str, ...] | None:
+        """The N agents' names (``meta.json``'s ``agent_names``, else a third-party env's agents, else
+        ``agent_0 ..``), or None when the record has no per-agent returns and meta names none."""
+        names = self.meta.get("agent_names")
+        if not names:
+            agents = (self.meta.get("external_env") or {}).get("agents") or ()
+            names = [a.get("name") for a in agents if isinstance(a, Mapping)] if agents else None
+        if not names and self.agent_returns is not None:
+            names = default_agent_names(int(self.agent_returns.shape[2]))
+        return tuple(str(n) for n in names) if names else None
 
     @property
     def preset(self) -> str:
@@ -221,11 +250,30 @@ def _check_config(config: Any, where: Path) -> dict[str, Any]:
     return dict(config)
 
 
-def write_returns(run_dir: str | os.PathLike[str], returns: np.ndarray) -> Path:
-    """Atomically (re)write ``returns.npy`` alone (the periodic update during training).
+def _check_agent_returns(agent: np.ndarray, returns: np.ndarray, where: Path) -> np.ndarray:
+    arr = np.asarray(agent)
+    if arr.ndim != 3 or arr.shape[0] != returns.shape[0] or arr.shape[2] < 1:
+        raise ValueError(
+            f"{where}: agent returns must be [runs={returns.shape[0]}, episodes_done, agents], got shape {arr.shape}"
+        )
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"{where}: agent returns must be real numbers, got dtype {arr.dtype}")
+    if arr.shape[1] < returns.shape[1]:
+        raise ValueError(f"{where}: {arr.shape[1]} episodes, fewer than the {returns.shape[1]} of {RETURNS_FILE}")
+    return arr[:, : returns.shape[1]].astype(np.float32, copy=False)
+
+
+def write_returns(
+    run_dir: str | os.PathLike[str], returns: np.ndarray, agent_returns: np.ndarray | None = None
+) -> Path:
+    """Atomically (re)write ``returns.npy`` (the periodic update during training) and, when given,
+    ``agent_returns.npy`` ``[runs, episodes_done, N]`` first.
 
     No validation against the config: use :func:`write_record` once first.
     """
+    if agent_returns is not None:
+        agent = np.ascontiguousarray(agent_returns, dtype=np.float32)
+        _atomic_write(Path(run_dir) / AGENT_RETURNS_FILE, lambda fh: np.save(fh, agent, allow_pickle=False), "wb")
     path = Path(run_dir) / RETURNS_FILE
     arr = np.ascontiguousarray(returns, dtype=np.float32)
     _atomic_write(path, lambda fh: np.save(fh, arr, allow_pickle=False), "wb")
@@ -237,8 +285,10 @@ def write_record(
     config: Mapping[str, Any],
     returns: np.ndarray,
     meta: Mapping[str, Any] | None = None,
+    agent_returns: np.ndarray | None = None,
 ) -> Path:
-    """Write a run record: ``config.yaml``, ``returns.npy`` and (if given) ``meta.json``.
+    """Write a run record: ``config.yaml``, ``returns.npy`` and (if given) ``meta.json`` and
+    ``agent_returns.npy``.
 
     Each file is written atomically. The directory is created if needed.
 
@@ -247,7 +297,8 @@ def write_record(
         config: the resolved config (see the module docstring for the keys); numpy scalars, tuples
             and paths are converted to plain YAML.
         returns: ``[runs, episodes_done]`` team returns (stored as float32).
-        meta: optional JSON-serialisable mapping.
+        meta: optional JSON-serialisable mapping (``agent_names`` names the agents of ``agent_returns``).
+        agent_returns: optional ``[runs, episodes_done, N]`` per-agent returns (stored as float32).
 
     Returns:
         The run directory.
@@ -258,10 +309,11 @@ def write_record(
     root = Path(run_dir)
     cfg = _check_config(_plain(config), root)
     arr = _check_returns(returns, int(cfg["runs"]), int(cfg["episodes"]), root)
+    agent = None if agent_returns is None else _check_agent_returns(agent_returns, arr, root)
     root.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(cfg, sort_keys=False)
     _atomic_write(root / CONFIG_FILE, lambda fh: fh.write(text), "w")
-    write_returns(root, arr)
+    write_returns(root, arr, agent)
     if meta is not None:
         blob = json.dumps(_plain(meta), indent=2, sort_keys=True)
         _atomic_write(root / META_FILE, lambda fh: fh.write(blob), "w")
@@ -269,11 +321,12 @@ def write_record(
 
 
 def load_record(run_dir: str | os.PathLike[str]) -> RunRecord:
-    """Read a run directory back.
+    """Read a run directory back (``agent_returns`` None when it holds no ``agent_returns.npy``).
 
     Raises:
         ValueError: naming the path, if the directory does not exist or holds no run (no
-            ``config.yaml`` / ``returns.npy``), or a file is corrupt or inconsistent with the config.
+            ``config.yaml`` / ``returns.npy``), or a file is corrupt or inconsistent with the config
+            (or ``agent_returns.npy`` with ``returns.npy`` or meta's ``agent_names``).
     """
     root = Path(run_dir)
     if not root.is_dir():
@@ -304,7 +357,28 @@ def load_record(run_dir: str | os.PathLike[str]) -> RunRecord:
             raise ValueError(f"{meta_path}: corrupt JSON ({exc})") from None
         if not isinstance(meta, dict):
             raise ValueError(f"{meta_path}: must hold a JSON object")
-    return RunRecord(path=root, config=MappingProxyType(cfg), returns=arr, meta=MappingProxyType(meta))
+    agent = _load_agent_returns(root / AGENT_RETURNS_FILE, arr)
+    rec = RunRecord(
+        path=root, config=MappingProxyType(cfg), returns=arr, meta=MappingProxyType(meta), agent_returns=agent
+    )
+    names = rec.agent_names
+    if agent is not None and names is not None and len(names) != agent.shape[2]:
+        raise ValueError(f"{root / AGENT_RETURNS_FILE}: {agent.shape[2]} agents, {META_FILE} names {len(names)}")
+    return rec
+
+
+def _load_agent_returns(path: Path, returns: np.ndarray) -> np.ndarray | None:
+    if not path.is_file():
+        return None
+    try:
+        agent = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise ValueError(f"{path}: corrupt or unreadable ({exc})") from None
+    if not isinstance(agent, np.ndarray):
+        raise ValueError(f"{path}: not a single .npy array")
+    agent = np.ascontiguousarray(_check_agent_returns(agent, returns, path))
+    agent.setflags(write=False)
+    return agent
 
 
 def find_records(root: str | os.PathLike[str]) -> list[Path]:
@@ -349,7 +423,10 @@ def split_per_run(record: RunRecord) -> list[RunRecord]:
             cfg["seeds"] = [cfg["seeds"][r] for r in rows]
         arr = np.ascontiguousarray(record.returns[rows])
         arr.setflags(write=False)
-        parts.append(RunRecord(record.path, MappingProxyType(cfg), arr, record.meta))
+        agent = None if record.agent_returns is None else np.ascontiguousarray(record.agent_returns[rows])
+        if agent is not None:
+            agent.setflags(write=False)
+        parts.append(RunRecord(record.path, MappingProxyType(cfg), arr, record.meta, agent))
     return parts
 
 

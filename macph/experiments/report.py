@@ -18,6 +18,12 @@ sweep has at least two distinct values).
 Windows. M is ``write_report``'s ``window``, else ``config.window`` when present, else the paper's:
 40 (navigation) / 20 (communication) for the tables, 10 for the figures. Non-stationary stage windows are ``M·eval_every`` episodes, with
 convergence and recovery read on the ``fine_every`` curve (DESIGN, "Evaluation protocol").
+
+Teams. A group whose records hold per-agent returns (``agent_returns.npy``) of agents in more than one
+team (names before the last ``_``, :mod:`macph.metrics.teams`; e.g. mpe2 simple_tag's ``adversary`` and
+``agent``) gets a per-team table after its scenario's table: each team's final-window mean (the mean over
+its agents; the last M points of the run, or of its last stage) with its 95 % CI over runs. Runs of one
+team (every built-in scenario) show nothing more.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ from macph.metrics import (
     recovery_time,
     stability_std,
     stage_metrics,
+    team_scores,
+    teams,
 )
 from macph.metrics.intervals import Interval, interval
 
@@ -54,6 +62,7 @@ __all__ = [
     "SIGMA_DES_KEY",
     "Group",
     "StandardRow",
+    "TeamRow",
     "Recovery",
     "NonStationaryRow",
     "Figure4Data",
@@ -62,6 +71,7 @@ __all__ = [
     "normalise",
     "standard_rows",
     "nonstationary_rows",
+    "team_rows",
     "figure4_data",
     "figure5_data",
     "render_markdown",
@@ -182,6 +192,11 @@ class Group:
     """Readings in which the runs differ from the design's (:func:`record_readings`)."""
     custom: tuple[tuple[str, Any], ...] = ()
     """Switches in which the runs differ from their preset label's, when they equal no preset (:func:`trained_as`)."""
+    agent_returns: np.ndarray | None = None
+    """``[sum of runs, common episodes_done, N]`` per-agent returns; None unless every record has them for the
+    same agents."""
+    agents: tuple[str, ...] = ()
+    """The agents' names (``RunRecord.agent_names``) when ``agent_returns`` is set."""
 
     @property
     def algorithm(self) -> str:
@@ -296,6 +311,8 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
     groups = []
     for (scenario, preset, sweep, cps, every, fine, exp, shared, readings, custom), recs in buckets.items():
         n = min(r.episodes_done for r in recs)
+        names = {r.agent_names for r in recs}
+        per_agent = all(r.agent_returns is not None for r in recs) and len(names) == 1
         groups.append(
             Group(
                 scenario=scenario,
@@ -312,6 +329,12 @@ def group_records(records: Iterable[RunRecord], target: str | None = None, windo
                 shared=shared,
                 readings=readings,
                 custom=custom,
+                agent_returns=(
+                    np.concatenate([np.asarray(r.agent_returns[:, :n], dtype=np.float64) for r in recs])  # type: ignore[index]
+                    if per_agent
+                    else None
+                ),
+                agents=tuple(names.pop() or ()) if per_agent else (),
             )
         )
     return groups
@@ -454,6 +477,47 @@ def standard_rows(groups: Sequence[Group], scenario: str) -> list[StandardRow]:
                 greedy=_greedy(g, [((n_pts - m) * g.eval_every, n_pts * g.eval_every)])[0],
             )
         )
+    return rows
+
+
+# ------------------------------------------------------------------------------------ teams
+
+
+@dataclass(frozen=True)
+class TeamRow:
+    """One team of one algorithm's runs: its final-window mean return (mean over the team's agents)."""
+
+    label: str
+    team: str
+    agents: tuple[str, ...]
+    runs: int
+    window: int
+    start: int
+    """The episode the window's points are counted from: 0, or the last change point (the last stage)."""
+    mean: float | None
+    ci: Interval | None = None
+    """95 % CI of the mean over runs of the per-run final-window means (rliable bootstrap)."""
+    note: str = ""
+
+
+def team_rows(groups: Sequence[Group], scenario: str) -> list[TeamRow]:
+    """Per-team rows for ``scenario``'s table groups whose agents form more than one team (none otherwise)."""
+    mine = _order(g for g in groups if g.scenario == scenario and _role(g) == "table")
+    rows = []
+    for g in mine:
+        if g.agent_returns is None or len(members := teams(g.agents)) < 2:
+            continue
+        m, start = _table_window(g), (g.change_points[-1] if g.change_points else 0)
+        label, points = _row_label(g, mine), max(0, g.episodes_done - start) // g.eval_every
+        note = "" if g.complete else f"incomplete: {g.episodes_done}/{g.episodes} episodes"
+        if points < m:
+            note = "; ".join(filter(None, [note, f"needs M={m} points, has {points}"]))
+            for team, idx in members.items():
+                rows.append(TeamRow(label, team, tuple(g.agents[i] for i in idx), g.runs, m, start, None, None, note))
+            continue
+        for team, per_run in team_scores(g.agent_returns, g.agents, g.eval_every, m, start).items():
+            agents = tuple(g.agents[i] for i in members[team])
+            rows.append(TeamRow(label, team, agents, g.runs, m, start, float(np.mean(per_run)), _ci(per_run), note))
     return rows
 
 
@@ -945,6 +1009,37 @@ def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[st
     return lines
 
 
+def _team_section(scenario: str, rows: Sequence[TeamRow]) -> list[str]:
+    if not rows:
+        return []
+    lines = [
+        f"### Teams — {scenario}",
+        "",
+        "Per team (agents named `<team>_<i>`): the final-window mean of the team's return (the mean over its "
+        "agents of each agent's episode return; the last M evaluation points, counted from the last change "
+        "point where there is one), with its 95% CI over runs (rliable bootstrap).",
+        "",
+    ]
+    body = [
+        [
+            r.label,
+            r.team,
+            ", ".join(r.agents),
+            _f(r.mean),
+            _iv(r.ci),
+            str(r.window),
+            _ep(r.start),
+            str(r.runs),
+            r.note,
+        ]
+        for r in rows
+    ]
+    lines += _table(
+        ["Algorithm", "Team", "Agents", "Average Reward", "95% CI", "M", "From Episode", "Runs", "Note"], body
+    )
+    return lines + [""]
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
 
@@ -969,6 +1064,7 @@ def render_markdown(
             lines += _nonstationary_section(sc, nonstationary_rows(groups, sc, fractions))
         else:
             lines += _standard_section(sc, standard_rows(groups, sc))
+        lines += _team_section(sc, team_rows(groups, sc))
         for key, name in ((f"curves:{sc}", "training curves"), (f"zoom:{sc}", "zoomed view")):
             if key in images:
                 lines += [f"![{sc} {name}]({images[key]})", ""]

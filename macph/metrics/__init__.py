@@ -1,7 +1,8 @@
 """The paper's metrics as pure numpy functions over learning curves (no torch here).
 
-See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, convergence) and
-:mod:`macph.metrics.stages` for the non-stationary stage metrics (Tables 4-5, recovery time).
+See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, convergence),
+:mod:`macph.metrics.stages` for the non-stationary stage metrics (Tables 4-5, recovery time), and
+:mod:`macph.metrics.teams` for teams of agents (names before the last ``_``) and their returns.
 """
 
 from macph.metrics.curves import (
@@ -23,6 +24,7 @@ from macph.metrics.stages import (
     stage_bounds,
     stage_metrics,
 )
+from macph.metrics.teams import default_agent_names, team_of, team_returns, team_scores, teams
 
 __all__ = [
     "WINDOWS",
@@ -30,6 +32,7 @@ __all__ = [
     "as_curve",
     "converged_episode",
     "converged_point",
+    "default_agent_names",
     "eval_points",
     "final_mean",
     "performance_change_rate",
@@ -40,4 +43,8 @@ __all__ = [
     "stability_std",
     "stage_bounds",
     "stage_metrics",
+    "team_of",
+    "team_returns",
+    "team_scores",
+    "teams",
 ]

@@ -1,13 +1,17 @@
-"""Greedy (noise-free) evaluation of a learner, in worlds of its own so training is untouched."""
+"""Evaluation points of a training: block means of its returns, and greedy (noise-free) evaluation of a learner,
+in worlds of its own so training is untouched."""
 
 from __future__ import annotations
+
+import math
+from typing import Any
 
 import numpy as np
 
 from macph.learner import Learner
 from macph.training.config import TrainConfig
 
-__all__ = ["GREEDY_SEED_OFFSET", "block_means", "greedy_returns"]
+__all__ = ["GREEDY_SEED_OFFSET", "block_means", "evaluation_point", "greedy_returns"]
 
 GREEDY_SEED_OFFSET = 7_919
 """The evaluation worlds are seeded ``cfg.seed + 7919``: the same episodes at every evaluation point."""
@@ -34,3 +38,18 @@ def block_means(returns: np.ndarray, episode: int, every: int) -> np.ndarray:
     (an evaluation point; NaN for a stopped run)."""
     with np.errstate(all="ignore"):
         return returns[:, max(0, episode - every) : episode].mean(axis=1)
+
+
+def evaluation_point(trainer: Any, episode: int, bar: Any) -> None:
+    """The evaluation point of a :class:`~macph.training.loop.Trainer` at ``episode``: each run's mean return over
+    the last ``eval_every`` episodes and, with ``greedy_eval_episodes``, greedy returns, to ``evals.csv`` and
+    TensorBoard (its logger) and to the progress bar ``bar`` (or None)."""
+    cfg = trainer.cfg
+    per_run = block_means(trainer.returns, episode, cfg.eval_every)
+    greedy = trainer.greedy_returns(cfg.greedy_eval_episodes) if cfg.greedy_eval_episodes else None
+    trainer.logger.append(episode, per_run, greedy)
+    trainer.logger.tensorboard(episode, per_run, greedy, trainer.buffer.stats())
+    if bar is not None:
+        with np.errstate(all="ignore"):
+            shown = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
+        bar.set_postfix(eval=f"{shown:.2f}", refresh=False)

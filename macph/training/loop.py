@@ -8,6 +8,7 @@ Run directory (the run's record)::
     config.yaml     resolved TrainConfig (its record; change points resolved)
     meta.json       versions, seeds, spec, status (running / done / interrupted / failed runs)
     returns.npy     float32 [R, episodes_done]: team return per run per episode
+    agent_returns.npy  float32 [R, episodes_done, N]: each agent's summed reward per run per episode
     evals.csv       one row per evaluation point: episode, mean and per-run returns, greedy returns
     checkpoint.pt   latest checkpoint (and checkpoint.pt.prev, the one before)
     tb/             TensorBoard events
@@ -16,7 +17,6 @@ Run directory (the run's record)::
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 import weakref
@@ -47,11 +47,11 @@ from macph.training.config import (
     TrainConfig,
     replace,
 )
-from macph.training.evaluation import block_means, greedy_returns
+from macph.training.evaluation import evaluation_point, greedy_returns
 from macph.training.health import RunFailures
 from macph.training.logger import RunLogger
 from macph.training.memory import check_memory
-from macph.training.run_dir import SEED_DERIVATION, RunDirectory  # noqa: F401 - SEED_DERIVATION: re-exported
+from macph.training.run_dir import SEED_DERIVATION, RunDirectory, agent_names  # noqa: F401 - SEED_DERIVATION: re-exported
 from macph.training.state import LoopState, missing_buffers_note, payload, progress, restore
 from macph.training.summary import write_summary
 
@@ -111,6 +111,16 @@ def resolve_device(name: str, readonly: bool, log: Callable[[str], None]) -> tor
     return device
 
 
+def recorded(trainer: Trainer) -> tuple[np.ndarray, np.ndarray]:
+    """A trainer's records so far: team returns ``[R, episodes_done]``, per-agent returns ``[R, episodes_done, N]``."""
+    return trainer.returns[:, : trainer.state.episode], trainer.agent_returns[:, : trainer.state.episode]
+
+
+def agent_names_of(trainer: Trainer) -> list[str]:
+    """The names of a trainer's agents, as ``meta.json`` records them (their teams: :mod:`macph.metrics.teams`)."""
+    return agent_names(trainer.spec.n_agents, getattr(trainer.env, "describe", lambda: None)())
+
+
 class Trainer:
     """Trains ``cfg.runs`` runs of ``cfg.preset`` in lockstep (the paper's Algorithm 1 batched over runs) and
     keeps the run directory up to date through :class:`RunDirectory`, :class:`RunLogger` and :class:`RunFailures`."""
@@ -151,6 +161,7 @@ class Trainer:
         )
         self.state = LoopState()
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
+        self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
         me = weakref.ref(self)  # no reference cycle: the lock goes when the trainer does; self.log may be replaced
         self.failures = RunFailures(cfg.runs, self.dir, lambda msg: me().log(msg))
         self._stop = False
@@ -177,14 +188,17 @@ class Trainer:
 
     def checkpoint(self) -> None:
         """Write the whole training state atomically, then the records that mirror it."""
-        self.dir.save(payload(self))
-        self.dir.write_returns(self.returns[:, : self.state.episode])
+        self.dir.save({**payload(self), "agent_returns": self.agent_returns[:, : self.state.episode].copy()})
+        self.dir.write_returns(*recorded(self))
         self._write_meta(RUNNING)
 
     def _restore(self) -> None:
-        got = restore(self.dir.load(), self.learner, self.buffer)
+        saved = self.dir.load()
+        got = restore(saved, self.learner, self.buffer)
         self.state, self.env = got.loop, got.env if got.env is not None else self.env
         self.returns[:, : got.returns.shape[1]] = got.returns
+        per_agent = saved.get("agent_returns", self.agent_returns[:, :0])  # older checkpoints lack it: NaN
+        self.agent_returns[:, : per_agent.shape[1]] = per_agent
         self.failures.failed, self.logger.pending = got.failed, got.pending
         if not got.buffers and self.state.steps > 0 and not self.readonly:
             self.log(missing_buffers_note(self.cfg))
@@ -215,7 +229,8 @@ class Trainer:
             self._write_meta(PAUSED)
             return PAUSED
         self._write_meta(DONE if not self.failed else DONE_WITH_FAILED_RUNS)
-        write_summary(self.out, cfg, self.returns[:, : self.state.episode], self.timer, self.failed)
+        returns, per_agent = recorded(self)
+        write_summary(self.out, cfg, returns, self.timer, self.failed, per_agent, agent_names_of(self))
         return DONE  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
 
     def _episode(self) -> None:
@@ -230,7 +245,7 @@ class Trainer:
         )
         R, E, N = cfg.runs, cfg.envs_per_run, self.spec.n_agents
         ep = self.state.episode
-        ep_ret = np.zeros(R, dtype=np.float64)
+        ep_ret, agent_ret = np.zeros(R, dtype=np.float64), np.zeros((R, N), dtype=np.float64)
         t0 = clock()
         obs = env.reset(ep)
         learner.reset_noise()
@@ -248,6 +263,7 @@ class Trainer:
             for e in range(E):
                 buffer.add(o[:, e], a[:, e], r_[:, e], o2[:, e], d[:, e])
             ep_ret += r_.mean(axis=(1, 2))
+            agent_ret += r_.mean(axis=1)  # [R, N]: the mean over a run's E worlds
             obs = next_obs
             t4 = clock()
             timer["acting"] += t2 - t1
@@ -265,8 +281,8 @@ class Trainer:
                     self.logger.collect(stats)
                 t1 = clock()
                 timer["update"] += t1 - t4
-        self.returns[:, ep] = ep_ret
-        self.returns[list(self.failed), ep] = np.nan
+        self.returns[:, ep], self.agent_returns[:, ep] = ep_ret, agent_ret
+        self.returns[list(self.failed), ep] = self.agent_returns[list(self.failed), ep] = np.nan
 
     def _after_episode(self, bar) -> None:  # noqa: ANN001 - a tqdm bar or None
         """Count the episode; evaluate, checkpoint and show progress at their cadences."""
@@ -275,14 +291,7 @@ class Trainer:
         self.state.episode += 1
         ep = self.state.episode
         if ep % cfg.eval_every == 0:
-            per_run = block_means(self.returns, ep, cfg.eval_every)
-            greedy = self.greedy_returns(cfg.greedy_eval_episodes) if cfg.greedy_eval_episodes else None
-            self.logger.append(ep, per_run, greedy)
-            self.logger.tensorboard(ep, per_run, greedy, self.buffer.stats())
-            if bar is not None:
-                with np.errstate(all="ignore"):
-                    shown = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
-                bar.set_postfix(eval=f"{shown:.2f}", refresh=False)
+            evaluation_point(self, ep, bar)
         if ep % cfg.checkpoint_every == 0 or ep == cfg.episodes:
             self.checkpoint()
         if bar is not None:
@@ -292,7 +301,7 @@ class Trainer:
     def _stopped(self) -> str:
         """End a training that Ctrl-C interrupted (a checkpoint) or whose every run failed (none)."""
         if self.failures.all_failed:  # a failure, not an interruption; the last checkpoint (if any) is kept
-            self.dir.write_returns(self.returns[:, : self.state.episode])
+            self.dir.write_returns(*recorded(self))
             self._write_meta(FAILED)
             self.log(
                 f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); nothing to continue"

@@ -21,7 +21,9 @@ import torch
 import macph
 from macph.configs import ConfigError, from_dict
 from macph.learner import LearnerConfig
+from macph.metrics.teams import default_agent_names
 from macph.rundir import (
+    AGENT_RETURNS,
     CHECKPOINT,
     CHECKPOINT_PREV,
     CONFIG,
@@ -52,6 +54,12 @@ SEED_DERIVATION = (
     "base_seed and drawn with the run axis, so a run's stream also depends on the number of runs"
 )
 """How each run's random streams follow from the base seed (recorded in meta.json)."""
+
+
+def agent_names(n_agents: int, env_info: dict | None = None) -> list[str]:
+    """The agents' names: a third-party env's (``describe()["agents"]``), else the built-in ``agent_0 ..``."""
+    agents = (env_info or {}).get("agents")
+    return [str(a["name"]) for a in agents] if agents else default_agent_names(n_agents)
 
 
 def _check_out_path(out: Path) -> None:
@@ -120,7 +128,7 @@ class RunDirectory:
         except OSError as exc:
             raise RunDirError(f"cannot create the run directory {self.out}: {exc.strerror}") from None
         self._take_lock()
-        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, EVALS, META):
+        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, AGENT_RETURNS, EVALS, META):
             (self.out / name).unlink(missing_ok=True)
         atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
         return False
@@ -157,6 +165,8 @@ class RunDirectory:
                 "episode_length": spec.episode_length,
                 **({"act_mask": [list(r) for r in spec.act_mask]} if getattr(spec, "act_mask", None) else {}),
             },
+            # the agents' names (their teams: macph.metrics.teams), the order of agent_returns.npy's last axis
+            "agent_names": agent_names(spec.n_agents, env_info),
             **({"external_env": env_info} if env_info is not None else {}),
             "versions": {
                 "macph": macph.__version__,
@@ -170,10 +180,14 @@ class RunDirectory:
         }
         atomic_write_bytes(self.out / META, json.dumps(meta, indent=2).encode())
 
-    def write_returns(self, returns: np.ndarray) -> None:
-        buf = io.BytesIO()
-        np.save(buf, returns)
-        atomic_write_bytes(self.out / RETURNS, buf.getvalue())
+    def write_returns(self, returns: np.ndarray, agent_returns: np.ndarray | None = None) -> None:
+        """``returns.npy`` ``[R, episodes_done]`` and, when given, ``agent_returns.npy`` ``[R, episodes_done, N]``,
+        each atomically; the per-agent file first, so a reader never finds it shorter than ``returns.npy``."""
+        for name, arr in ((AGENT_RETURNS, agent_returns), (RETURNS, returns)):
+            if arr is not None:
+                buf = io.BytesIO()
+                np.save(buf, np.ascontiguousarray(arr, dtype=np.float32))
+                atomic_write_bytes(self.out / name, buf.getvalue())
 
     def keep_copy_of_checkpoint(self, name: str) -> Path | None:
         """Copy the latest checkpoint to ``name`` (a stopped run's last good state); None if there is none."""

@@ -2,7 +2,8 @@
 
 The final-window and stage-window means use the paper's windows (M evaluation points of
 ``eval_every`` episodes; M = 40 navigation, 20 communication; clipped to what the run has), the same
-windows as the report and ``macph compare``.
+windows as the report and ``macph compare``. A run with more than one team of agents (names before the
+last ``_``: :mod:`macph.metrics.teams`) also gets each team's final-window mean with its 95 % CI over runs.
 """
 
 from __future__ import annotations
@@ -11,15 +12,24 @@ from pathlib import Path
 
 import numpy as np
 
-from macph.metrics import WINDOWS, eval_points, stage_bounds
+from macph.metrics import WINDOWS, eval_points, stage_bounds, team_scores, teams
+from macph.metrics.intervals import interval
 from macph.rundir import SUMMARY, atomic_write_bytes
 from macph.training.config import TrainConfig
 
-__all__ = ["summary_text", "write_summary"]
+__all__ = ["summary_text", "team_lines", "write_summary"]
 
 
-def summary_text(cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float], failed: dict[int, str]) -> str:
-    """The summary of ``returns [R, episodes_done]`` of a run of ``cfg``."""
+def summary_text(
+    cfg: TrainConfig,
+    returns: np.ndarray,
+    timer: dict[str, float],
+    failed: dict[int, str],
+    agent_returns: np.ndarray | None = None,
+    agents: list[str] | None = None,
+) -> str:
+    """The summary of ``returns [R, episodes_done]`` of a run of ``cfg`` (and of ``agent_returns [R, episodes_done,
+    N]`` per team when ``agents`` names more than one team)."""
     done = returns.shape[1]
     lines = [
         f"# {cfg.preset} on {cfg.env or cfg.scenario}: {cfg.runs} run(s) x {done} episodes",
@@ -60,19 +70,58 @@ def summary_text(cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float],
             "- wall clock of this session's loop: "
             + ", ".join(f"{k} {v:.1f} s ({100 * v / spent:.0f}%)" for k, v in timer.items())
         )
+    lines += team_lines(cfg, agent_returns, agents)
     if failed:
         lines += ["", "Stopped runs:"] + [f"- run {r}: {msg}" for r, msg in sorted(failed.items())]
     lines += [
         "",
-        "Files: config.yaml (the run's record), returns.npy, evals.csv, curve.png, tb/ (TensorBoard), checkpoint.pt",
+        "Files: config.yaml (the run's record), returns.npy, agent_returns.npy, evals.csv, curve.png, "
+        "tb/ (TensorBoard), checkpoint.pt",
     ]
     return "\n".join(lines) + "\n"
 
 
+def team_lines(cfg: TrainConfig, agent_returns: np.ndarray | None, agents: list[str] | None) -> list[str]:
+    """Each team's final-window mean (mean over its agents; the last M points of the run, or of its last stage)
+    with its 95 % CI over runs, as a Markdown table; nothing for a run with one team."""
+    if agent_returns is None or not agents or len(teams(agents)) < 2:
+        return []
+    done, every = agent_returns.shape[1], cfg.eval_every
+    start = max((c for c in cfg.resolved_change_points if c < done), default=0)
+    k = min(WINDOWS.get(cfg.base_scenario, 40), (done - start) // every)
+    if k < 1:
+        return []
+    where = f" of the stage from episode {start}" if start else ""
+    lines = [
+        "",
+        f"Per team (agents named `<team>_<i>`): final-window mean return (last {k} points of {every} episodes{where}; "
+        "mean over the team's agents), 95% CI over runs (rliable bootstrap).",
+        "",
+        "| Team | Agents | Final-window mean | 95% CI | Runs |",
+        "|---|---|---|---|---|",
+    ]
+    members = teams(agents)
+    for team, per_run in team_scores(agent_returns, agents, every, k, start).items():
+        ok = per_run[np.isfinite(per_run)]
+        ci = interval(ok) if ok.size >= 2 else None
+        mean = f"{ok.mean():.2f}" if ok.size else "-"
+        lines.append(
+            f"| {team} | {', '.join(agents[i] for i in members[team])} | {mean} | "
+            f"{'-' if ci is None else f'[{ci.low:.2f}, {ci.high:.2f}]'} | {ok.size} |"
+        )
+    return lines
+
+
 def write_summary(
-    out: Path, cfg: TrainConfig, returns: np.ndarray, timer: dict[str, float], failed: dict[int, str]
+    out: Path,
+    cfg: TrainConfig,
+    returns: np.ndarray,
+    timer: dict[str, float],
+    failed: dict[int, str],
+    agent_returns: np.ndarray | None = None,
+    agents: list[str] | None = None,
 ) -> Path:
     """Write :func:`summary_text` as the run directory's ``summary.md`` (atomically)."""
     path = Path(out) / SUMMARY
-    atomic_write_bytes(path, summary_text(cfg, returns, timer, failed).encode())
+    atomic_write_bytes(path, summary_text(cfg, returns, timer, failed, agent_returns, agents).encode())
     return path
