@@ -81,8 +81,8 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         for k, v in value.items():
             out[_coerce(k, key_tp, f"{path} key")] = _coerce(v, val_tp, f"{path}.{k}")
         return out
-    if dataclasses.is_dataclass(tp):
-        if dataclasses.is_dataclass(value) and isinstance(value, tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
             return value
         if not isinstance(value, dict):
             raise ConfigError(f"{path} must be a mapping of {tp.__name__} fields, got {value!r}")
@@ -190,7 +190,7 @@ def field_docs(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
     for f in dataclasses.fields(cls):
         name = f"{prefix}{f.name}"
         tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             rows.extend(field_docs(tp, prefix=f"{name}."))
             continue
         default = instance_defaults.get(f.name, "(required)")

@@ -10,6 +10,8 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
+from macph.buffers import ReplayConfig
+from macph.configs import from_dict, merge, set_dotted, to_dict
 from macph.learner.config import ApsnConfig, LearnerConfig
 
 __all__ = ["PRESETS", "make_preset"]
@@ -31,67 +33,37 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 """Preset name -> switch values (nested dicts for ``replay`` / ``apsn``); nothing else."""
 
-_NESTED = ("replay", "apsn")
-
-
-def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
-    """Turn dotted keys (``"replay.recent": 64``) into nested dicts, merging with nested ones."""
-    out: dict[str, Any] = {}
-    for key, value in flat.items():
-        if "." in key:
-            head, tail = key.split(".", 1)
-            if "." in tail:
-                raise ValueError(f"override {key!r}: only one level of nesting (e.g. 'replay.recent')")
-            sub = out.setdefault(head, {})
-            if not isinstance(sub, dict):
-                raise ValueError(f"override {key!r} conflicts with a whole-value override of {head!r}")
-            sub[tail] = value
-        elif isinstance(value, Mapping) and isinstance(out.get(key), dict):
-            out[key].update(value)
-        else:
-            out[key] = dict(value) if isinstance(value, Mapping) else value
-    return out
-
-
-def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = {**out[k], **v}
-        else:
-            out[k] = v
-    return out
-
 
 def make_preset(name: str, **overrides: Any) -> LearnerConfig:
     """The :class:`LearnerConfig` of preset ``name`` with ``overrides`` applied on top.
 
     Overrides are field values; ``replay`` and ``apsn`` take a config object, a partial dict
     (``replay={"recent": 64}``) or dotted keys (``**{"replay.recent": 64}``), merged over the preset.
-    Unknown preset or field names raise ``ValueError`` naming the valid ones.
+    The overrides go through the one override mechanism of every config (``macph.configs``: dotted keys,
+    a recursive merge, then ``from_dict``'s key and type checks). Unknown preset or field names raise
+    ``ValueError`` naming the valid ones.
     """
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}")
-    values = _merge(_nest(PRESETS[name]), _nest(overrides))
-    fields = {f.name for f in dataclasses.fields(LearnerConfig)}
-    unknown = sorted(set(values) - fields)
+    data: dict[str, Any] = {}
+    for layer in (PRESETS[name], overrides):
+        nested: dict[str, Any] = {}
+        for key, value in layer.items():
+            set_dotted(nested, key, to_dict(value) if dataclasses.is_dataclass(value) else value)
+        data = merge(data, nested)
+    _check_names(data)
+    return from_dict(LearnerConfig, data, "LearnerConfig")
+
+
+def _check_names(data: Mapping[str, Any]) -> None:
+    """Unknown field names, with the valid ones listed (before ``from_dict``, whose message names one key)."""
+    fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
+    unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(f"unknown LearnerConfig field(s) {unknown}; valid fields: {', '.join(sorted(fields))}")
-    kwargs: dict[str, Any] = {}
-    for key, value in values.items():
-        if key in _NESTED and isinstance(value, Mapping):
-            if key == "apsn":
-                base: Any = ApsnConfig()
-            else:
-                from macph.learner.config import _default_replay  # noqa: PLC0415
-
-                base = _default_replay()
-            sub_fields = {f.name for f in dataclasses.fields(base)}
-            bad = sorted(set(value) - sub_fields)
+    for key, sub in (("replay", ReplayConfig), ("apsn", ApsnConfig)):
+        if isinstance(data.get(key), Mapping):
+            valid = {f.name for f in dataclasses.fields(sub)}
+            bad = sorted(set(data[key]) - valid)
             if bad:
-                raise ValueError(
-                    f"unknown {type(base).__name__} field(s) {bad} in {key!r}; valid: {', '.join(sorted(sub_fields))}"
-                )
-            value = dataclasses.replace(base, **value)
-        kwargs[key] = value
-    return LearnerConfig(**kwargs)
+                raise ValueError(f"unknown {sub.__name__} field(s) {bad} in {key!r}; valid: {', '.join(sorted(valid))}")
