@@ -194,7 +194,7 @@ class Trainer:
 
     def _restore(self) -> None:
         saved = self.dir.load()
-        got = restore(saved, self.learner, self.buffer)
+        got = restore(saved, self.learner, self.buffer, self.env)
         self.state, self.env = got.loop, got.env if got.env is not None else self.env
         self.returns[:, : got.returns.shape[1]] = got.returns
         per_agent = saved.get("agent_returns", self.agent_returns[:, :0])  # older checkpoints lack it: NaN

@@ -15,6 +15,7 @@ import numpy as np
 
 from macph.configs import to_dict
 from macph.envs.external import ExternalVecEnv
+from macph.envs.vec_env import WorldState
 
 __all__ = ["LoopState", "Restored", "missing_buffers_note", "payload", "restore", "progress"]
 
@@ -44,7 +45,8 @@ def payload(trainer: Any) -> dict[str, Any]:
         "loop": vars(trainer.state).copy(),
         "learner": trainer.learner.state_dict(),
         # a third-party env is rebuilt from the config (it may not pickle; episodes start with a seeded reset)
-        "env": {"external": trainer.cfg.env} if isinstance(env, ExternalVecEnv) else pickle.dumps(env),
+        # a built-in world as plain arrays (VecEnv.get_state), restored into a world built from the config
+        "env": {"external": trainer.cfg.env} if isinstance(env, ExternalVecEnv) else {"world": vars(env.get_state())},
         "buffer": trainer.buffer.state_dict() if trainer.cfg.save_buffers else None,
         "returns": trainer.returns[:, : trainer.state.episode].copy(),
         "failed": dict(trainer.failed),
@@ -58,7 +60,8 @@ class Restored:
 
     loop: LoopState
     env: Any | None
-    """The pickled built-in world, or None (a third-party env, rebuilt from the config)."""
+    """A pickled built-in world from an older checkpoint, or None (the world passed in was restored, or a
+    third-party env, rebuilt from the config)."""
     returns: np.ndarray
     failed: dict[int, str]
     pending: dict[str, list[np.ndarray]]
@@ -66,15 +69,22 @@ class Restored:
     """Whether the replay buffers were in the checkpoint."""
 
 
-def restore(state: dict[str, Any], learner: Any, buffer: Any) -> Restored:
-    """Load ``state`` (a :func:`payload`) into ``learner`` and ``buffer`` and return the rest."""
+def restore(state: dict[str, Any], learner: Any, buffer: Any, env: Any = None) -> Restored:
+    """Load ``state`` (a :func:`payload`) into ``learner``, ``buffer`` and the built-in world ``env`` (built from
+    the run's config) and return the rest. A checkpoint written before worlds were saved as arrays holds the
+    pickled world: it is unpickled and returned as ``Restored.env``."""
     learner.load_state_dict(state["learner"])
     if state["buffer"] is not None:
         buffer.load_state_dict(state["buffer"])
-    env = pickle.loads(state["env"]) if isinstance(state["env"], (bytes, bytearray)) else None
+    saved = state["env"]
+    world = None
+    if isinstance(saved, (bytes, bytearray)):
+        world = pickle.loads(saved)
+    elif isinstance(saved, dict) and "world" in saved and env is not None:
+        env.set_state(WorldState(**saved["world"]))
     failed = {int(k): v for k, v in state["failed"].items()}
     return Restored(
-        LoopState(**state["loop"]), env, state["returns"], failed, state.get("stats", {}), state["buffer"] is not None
+        LoopState(**state["loop"]), world, state["returns"], failed, state.get("stats", {}), state["buffer"] is not None
     )
 
 
