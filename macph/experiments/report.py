@@ -100,46 +100,21 @@ READING_KEYS: dict[str, tuple[Any, Any, str]] = {
 row, labelled with the differences, and gets no paper number beside it."""
 
 
-SWITCH_KEYS = (
-    "critic",
-    "twin_critics",
-    "policy_delay",
-    "target_noise",
-    "target_noise_clip",
-    "replay.kind",
-    "exploration",
-    "critic_loss",
-)
-"""The learner switches that tell the algorithms apart (the presets set nothing else)."""
-
-
-def _preset_switches(name: str) -> dict[str, Any]:
-    from macph.configs import to_dict
-    from macph.learner import make_preset
-
-    flat: dict[str, Any] = {}
-    data = to_dict(make_preset(name))
-    for key in SWITCH_KEYS:
-        node: Any = data
-        for part in key.split("."):
-            node = node[part]
-        flat[key] = node
-    return flat
-
-
 def trained_as(rec: RunRecord) -> tuple[str, tuple[tuple[str, Any], ...]]:
     """What a run trained, by its switches: ``(preset, ())`` for the preset whose switches it has (its own
     label first), else ``(label, differences from the label's switches)`` — a custom configuration."""
-    from macph.learner import PRESETS
+    from macph.learner import PRESETS, make_preset
+    from macph.learner.presets import SWITCH_KEYS, preset_of, switches
 
     label = rec.preset
     if label not in PRESETS:
         return label, ()
-    mine = {k: rec.get(f"learner.{k}", v) for k, v in _preset_switches(label).items()}
-    for name in (label, *PRESETS):
-        if mine == _preset_switches(name):
-            return name, ()
-    ref = _preset_switches(label)
+    learner = rec.config.get("learner") or {}
+    ref = switches(make_preset(label))
+    mine = {k: v if v is not None else ref[k] for k, v in switches(learner).items()}  # absent: the label's
+    found = preset_of(mine, prefer=label)
+    if found is not None:
+        return found, ()
     return label, tuple((k, mine[k]) for k in SWITCH_KEYS if mine[k] != ref[k])
 
 

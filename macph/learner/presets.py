@@ -7,6 +7,7 @@ MAC, MAP and MAH are the paper's ablations (MADDPG + one mechanism each); MACPH 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -14,7 +15,7 @@ from macph.buffers import ReplayConfig
 from macph.configs import from_dict, merge, set_dotted, to_dict
 from macph.learner.config import ApsnConfig, LearnerConfig
 
-__all__ = ["PRESETS", "make_preset"]
+__all__ = ["PRESETS", "SWITCH_KEYS", "make_preset", "preset_of", "switches"]
 
 _MATD3 = {"twin_critics": True, "policy_delay": 2, "target_noise": 0.2, "target_noise_clip": 0.5}
 _CERB = {"replay": {"kind": "composite"}}
@@ -67,3 +68,43 @@ def _check_names(data: Mapping[str, Any]) -> None:
             bad = sorted(set(data[key]) - valid)
             if bad:
                 raise ValueError(f"unknown {sub.__name__} field(s) {bad} in {key!r}; valid: {', '.join(sorted(valid))}")
+
+
+SWITCH_KEYS = (
+    "critic",
+    "twin_critics",
+    "policy_delay",
+    "target_noise",
+    "target_noise_clip",
+    "replay.kind",
+    "exploration",
+    "critic_loss",
+)
+"""The learner switches that tell the algorithms apart (dotted ``LearnerConfig`` fields; the presets set nothing else)."""
+
+
+def switches(cfg: LearnerConfig | Mapping[str, Any]) -> dict[str, Any]:
+    """``{switch: value}`` of a learner config (or its plain data) for every :data:`SWITCH_KEYS` entry."""
+    data = to_dict(cfg) if dataclasses.is_dataclass(cfg) else cfg
+    out: dict[str, Any] = {}
+    for key in SWITCH_KEYS:
+        node: Any = data
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, Mapping) else None
+        out[key] = node
+    return out
+
+
+@functools.cache
+def _preset_switch_items(name: str) -> tuple[tuple[str, Any], ...]:
+    return tuple(switches(make_preset(name)).items())
+
+
+def preset_of(values: Mapping[str, Any], prefer: str | None = None) -> str | None:
+    """The preset whose switches are ``values`` (``{switch: value}``, as :func:`switches` gives; ``prefer``
+    first when it is one of them), or None: a custom learner."""
+    mine = tuple((k, values.get(k)) for k in SWITCH_KEYS)
+    for name in (prefer, *PRESETS) if prefer in PRESETS else PRESETS:
+        if mine == _preset_switch_items(name):
+            return name
+    return None

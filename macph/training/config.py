@@ -24,6 +24,7 @@ from macph.envs.schedule import (
 )
 from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
 from macph.learner import PRESETS, LearnerConfig, make_preset
+from macph.learner.presets import preset_of, switches
 
 DEVICE_PATTERN = re.compile(r"cpu|cuda(:[0-9]+)?|mps")
 """Devices ``TrainConfig.device`` may name (whether this machine has it is checked when training starts)."""
@@ -153,8 +154,23 @@ class TrainConfig:
                 f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
             )
         self._check_per_run()
+        self._check_label()
         if not isinstance(self.device, str) or not DEVICE_PATTERN.fullmatch(self.device):
             raise ConfigError(f"device must be cpu, cuda, cuda:<index> or mps, got {self.device!r}")
+
+    def _check_label(self) -> None:
+        """The preset label must not name one algorithm while the learner's switches are another's
+        (``--preset maddpg --set learner.critic_loss=huber`` is MAH): records and reports go by the label.
+        A learner that equals no preset is a custom configuration under its label (reports say how it differs)."""
+        mine = switches(self.learner)
+        other = preset_of(mine, prefer=self.preset)
+        if other is not None and other != self.preset:
+            ref = switches(make_preset(self.preset))
+            diff = ", ".join(f"learner.{k}={mine[k]}" for k in mine if mine[k] != ref[k])
+            raise ConfigError(
+                f"preset {self.preset!r} with {diff} is preset {other!r}: use --preset {other} (so the run is "
+                f"recorded and reported as what it trains)"
+            )
 
     def _check_per_run(self) -> None:
         """A per-run value (a list, :data:`PER_RUN_FIELDS`) gives exactly one value per run."""

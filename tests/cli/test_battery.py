@@ -38,6 +38,9 @@ BATTERY: list[tuple[list[str], str]] = [
     (["--runs", "100000000"], "memory"),
     (S("learner.replay.capacity=1e12"), "capacity"),
     (S("n_agents=100000"), "memory"),
+    # a preset label the learner contradicts
+    (["--preset", "maddpg"] + S("learner.critic_loss=huber"), "is preset 'mah'"),
+    (["--preset", "mac"] + S("learner.replay.kind=uniform"), "is preset 'maddpg'"),
     # devices and per-run values
     (S("device=gpu"), "device must be"),
     *([(S("device=cuda"), "not available")] if not __import__("torch").cuda.is_available() else []),

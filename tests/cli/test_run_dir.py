@@ -71,11 +71,15 @@ def test_resume_refuses_an_edited_config(done_run: Path, tmp_path: Path) -> None
     run = _copy(done_run, tmp_path / "run")
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     cfg["learner"]["hidden"] = 32
-    cfg["preset"] = "maddpg"
+    cfg["learner"]["lr"] = 0.02
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     res = runner.invoke(app, ["train", "--resume", str(run), "--episodes", "30", "--no-progress"])
     assert res.exit_code == 2 and res.output.startswith("error:"), res.output
-    assert "learner.hidden" in res.output and "preset" in res.output
+    assert "learner.hidden" in res.output and "learner.lr" in res.output
+    cfg["preset"] = "maddpg"  # a label the learner contradicts (its switches are MACPH's)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    res = runner.invoke(app, ["train", "--resume", str(run), "--episodes", "30", "--no-progress"])
+    assert res.exit_code == 2 and "is preset 'macph'" in res.output, res.output
 
 
 def test_resume_refuses_a_checkpoint_of_another_run(done_run: Path, tmp_path: Path) -> None:
