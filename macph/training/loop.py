@@ -63,11 +63,13 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     """The batched world for ``cfg`` (one world per run unless ``num_worlds`` says otherwise): a
     :class:`~macph.envs.vec_env.VecEnv`, or with ``cfg.env`` an :class:`~macph.envs.external.ExternalVecEnv`
     (``external``: its ``render_mode``, ``render_world``, ``log``)."""
+    num_worlds = cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds
+    seed = cfg.seed if seed is None else seed
     if cfg.env is not None:
         return ExternalVecEnv(
             cfg.env,
-            num_worlds=cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds,
-            seed=cfg.seed if seed is None else seed,
+            num_worlds=num_worlds,
+            seed=seed,
             episode_length=cfg.episode_length,
             env_kwargs=cfg.env_kwargs,
             reward=cfg.reward,
@@ -86,8 +88,8 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
         )
     return make_vec_env(
         cfg.scenario,
-        num_worlds=cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds,
-        seed=cfg.seed if seed is None else seed,
+        num_worlds=num_worlds,
+        seed=seed,
         convention=cfg.convention,
         episode_length=cfg.episode_length,
         **kwargs,

@@ -13,6 +13,7 @@ from macph.experiments.records import load_record, split_per_run, write_record
 from macph.experiments.report import write_report
 from macph.experiments.runner import scaled_overrides
 from macph.training import run_training
+from tests.training.conftest import TINY  # the tiny training every training test uses
 
 
 def test_grid_jobs_cover_every_point_once_in_chunks() -> None:
@@ -50,18 +51,6 @@ def test_split_per_run_gives_one_record_per_point(tmp_path: Path) -> None:
     plain = {**cfg, "learner": {"apsn": {"sigma0": 0.1}}}
     write_record(tmp_path / "s", plain, returns)
     assert split_per_run(load_record(tmp_path / "s"))[0].runs == 4
-
-
-TINY = {
-    "learner.batch_size": 32,
-    "learner.replay.capacity": 2000,
-    "learner.hidden": 16,
-    "learning_starts": 64,
-    "update_every": 10,
-    "eval_every": 5,
-    "checkpoint_every": 10,
-    "tensorboard": False,
-}
 
 
 def test_a_batched_grid_trains_and_reports_each_point(tmp_path: Path) -> None:
