@@ -8,9 +8,11 @@ for item in "$@"; do
   target=${item%%:*}; job=${item#*:}
   echo "$(date +%FT%T) start $target $job"
   if .venv/bin/macph reproduce "$target" --only "$job" --out results/scale1 --runs 5; then
+    # only this job's records and the protocol's report: another job of the same protocol may still be running
+    paths=("results/scale1/$target/$job" "results/scale1/$target/report" "results/scale1/$target/protocol.json")
     for try in 1 2 3 4 5 6; do
-      git add "results/scale1/$target" && \
-      git commit -q -m "Results: $target $job at the paper's scale (5 runs)" -- "results/scale1/$target" && break
+      git add -- "${paths[@]}" && \
+      git commit -q -m "Results: $target $job at the paper's scale (5 runs)" -- "${paths[@]}" && break
       sleep 7
     done
     echo "$(date +%FT%T) done $target $job"

@@ -123,6 +123,17 @@ def _readings(scenario: str, episodes: int, window: int, table: str) -> Protocol
     )
 
 
+PRECISION_PRESETS = ("maddpg", "macph")
+"""Presets of the bf16 equivalence study: trained in bf16 on Table 2's protocol, compared with Table 2's fp32 runs."""
+
+
+def _precision(scenario: str, episodes: int, window: int, table: str) -> Protocol:
+    jobs = tuple(
+        Job(f"{scenario}-{p}-bf16", p, scenario, episodes, {"learner.precision": "bf16"}) for p in PRECISION_PRESETS
+    )
+    return Protocol(f"precision-{scenario}", f"bf16 matmuls against fp32, {scenario} ({table}'s protocol)", jobs, window)
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
@@ -148,6 +159,7 @@ PROTOCOLS: dict[str, Protocol] = {
     "fig5": _fig5(),
     "readings-navigation": _readings("navigation", 60_000, 40, "Table 2"),
     "readings-communication": _readings("communication", 30_000, 20, "Table 3"),
+    "precision-navigation": _precision("navigation", 60_000, 40, "Table 2"),
 }
 """Every reproducible target by name."""
 

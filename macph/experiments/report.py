@@ -95,6 +95,7 @@ READING_KEYS: dict[str, tuple[Any, Any, str]] = {
     "learner.apsn.sample": (True, False, "param_noise"),
     "learner.apsn.distance": ("softmax", "softmax", "param_noise"),
     "learner.apsn.layer_norm": (False, False, "always"),
+    "learner.precision": ("fp32", "fp32", "always"),  # not a reading: bf16 runs are their own row too
 }
 """The readings of docs/readings.md: a group whose run used another value than the design's is its own
 row, labelled with the differences, and gets no paper number beside it."""

@@ -373,6 +373,30 @@ def test_runs_under_other_readings_are_their_own_rows(tmp_path) -> None:
     assert labels == ["MACPH", "MACPH [replay.recent_weight=one, apsn.sample=False]"]
 
 
+def test_bf16_runs_are_their_own_rows_without_a_paper_number(tmp_path: Path) -> None:
+    """The precision study's runs never stack onto Table 2's fp32 runs; a record without the field is fp32."""
+    fp32 = write_record(tmp_path / "fp32", _config("maddpg", "navigation", 2, 100), _two_runs(np.full(100, -60.0)))
+    cfg = _config("maddpg", "navigation", 2, 100)
+    cfg["learner"] = {**cfg["learner"], "precision": "bf16"}
+    bf16 = write_record(tmp_path / "bf16", cfg, _two_runs(np.full(100, -61.0)))
+    groups = group_records([load_record(fp32), load_record(bf16)])
+    rows = {r.label: r for r in standard_rows(groups, "navigation")}
+    assert sorted(rows) == ["MADDPG", "MADDPG [precision=bf16]"]
+    assert rows["MADDPG [precision=bf16]"].mean == pytest.approx(-61.0)
+    assert rows["MADDPG [precision=bf16]"].paper is None and rows["MADDPG"].paper is not None
+
+
+def test_precision_protocol_trains_table2_jobs_in_bf16() -> None:
+    from macph.experiments.protocols import PROTOCOLS
+
+    proto, table2 = PROTOCOLS["precision-navigation"], PROTOCOLS["table2"]
+    assert [j.name for j in proto.jobs] == ["navigation-maddpg-bf16", "navigation-macph-bf16"]
+    for job in proto.jobs:
+        twin = next(j for j in table2.jobs if j.preset == job.preset)
+        assert (job.scenario, job.episodes, proto.window) == (twin.scenario, twin.episodes, table2.window)
+        assert job.overrides == {**twin.overrides, "learner.precision": "bf16"}
+
+
 def test_greedy_column_reads_the_final_window_of_evals_csv(tmp_path) -> None:
     """Window M = 5 points of 10 episodes: greedy values at episodes 60..100 average to -7 (earlier ones ignored)."""
     cfg = _config("maddpg", "navigation", 2, 100)
