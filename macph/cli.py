@@ -301,8 +301,9 @@ def claims(
 )
 def reproduce(
     target: str = typer.Argument(
-        ..., help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | "
-        "precision-navigation | all"
+        ...,
+        help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | "
+        "precision-navigation | all",
     ),
     scale: float = typer.Option(
         1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."

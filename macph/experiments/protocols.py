@@ -131,7 +131,9 @@ def _precision(scenario: str, episodes: int, window: int, table: str) -> Protoco
     jobs = tuple(
         Job(f"{scenario}-{p}-bf16", p, scenario, episodes, {"learner.precision": "bf16"}) for p in PRECISION_PRESETS
     )
-    return Protocol(f"precision-{scenario}", f"bf16 matmuls against fp32, {scenario} ({table}'s protocol)", jobs, window)
+    return Protocol(
+        f"precision-{scenario}", f"bf16 matmuls against fp32, {scenario} ({table}'s protocol)", jobs, window
+    )
 
 
 PROTOCOLS: dict[str, Protocol] = {
