@@ -9,6 +9,20 @@ runs. A claim compares two configurations' per-run scores (:mod:`macph.experimen
 - "A converges sooner than B": the paper's converged episode (first window point of the run-averaged
   curve at r̄), CI of conv(B) − conv(A) from a bootstrap of runs.
 
+Non-stationary runs (Tables 4-5) add, each with a bootstrap of runs:
+
+- "A steadier than B": σ̄ of each stage's final window, CI of σ̄(B) − σ̄(A) (the paper claims it for
+  stage 3, "after the second change"; every stage is shown);
+- "A's performance change rate closer to 0 than B's": the paper's rate ``(r̄_3 − r̄_1)/|r̄_1|·100`` of
+  the run-averaged stage means, CI of |rate(B)| − |rate(A)| in percentage points. The paper calls a
+  *lower* rate better "recovery towards its original performance levels"; all its rates are positive, so
+  lower and closer to 0 agree there; ours need not be positive (docs/readings.md, "Performance change rate");
+- "A stabilises sooner after each change": the paper's converged episode of stages 2 and 3 (the first
+  ``fine_every`` point of the stage's final window at which the run-averaged curve reaches the window's
+  mean, :func:`macph.metrics.stage_metrics`), CI of conv(B) − conv(A).
+
+Figures 4-5 (the sensitivity studies) are read by :mod:`macph.experiments.sensitivity`.
+
 Verdict: *holds* when the CI lies on the paper's side of 0, *does not hold* when it lies on the other
 side, *inconclusive at n runs* otherwise (:func:`macph.metrics.intervals.verdict`). A claim whose runs
 are missing says so, with the command that makes them.
@@ -26,8 +40,15 @@ from macph.experiments import paper
 from macph.experiments.compare import record_scores
 from macph.experiments.protocols import ALTERNATIVE_READINGS
 from macph.experiments.records import RunRecord, load_record
-from macph.metrics import converged_episode, eval_points, stability_std
-from macph.metrics.intervals import Interval, compare, verdict
+from macph.experiments.sensitivity import PAPER_POINTS, Grid, assess_point, assess_range, load_grid
+from macph.metrics import (
+    converged_episode,
+    eval_points,
+    performance_change_rate,
+    stability_std,
+    stage_bounds,
+)
+from macph.metrics.intervals import Interval, compare, interval, verdict
 
 __all__ = ["Claim", "CLAIMS", "MARKER", "render_reproduction", "write_reproduction"]
 
@@ -49,7 +70,8 @@ class Claim:
     """Preset (or readings job) of the configuration the paper says is better."""
     b: str
     kind: str = "mean"
-    """mean (higher is better), std (lower is better), converged (sooner is better)."""
+    """mean (higher is better), std (lower is better), converged (sooner is better); non-stationary only:
+    rate (a performance change rate closer to 0 is better); ``converged`` reads stages 2 onwards."""
 
 
 def _standard_claims(scenario: str) -> list[Claim]:
@@ -66,24 +88,46 @@ def _standard_claims(scenario: str) -> list[Claim]:
     return c
 
 
+def _nonstationary_claims(family: str) -> list[Claim]:
+    ns = f"{family}-ns"
+    where = f"(non-stationary {family})"
+    c = [Claim(f"MACPH above {x.upper()} in every stage {where}", ns, "macph", x) for x in ("maddpg", "matd3", "ddpg")]
+    c += [
+        Claim(f"MACPH steadier than {x.upper()}: lower σ̄ per stage (paper: stage 3) {where}", ns, "macph", x, "std")
+        for x in ("maddpg", "matd3")
+    ]
+    c += [
+        Claim(f"MACPH's performance change rate closer to 0 than {x.upper()}'s {where}", ns, "macph", x, "rate")
+        for x in ("maddpg", "matd3")
+    ]
+    c += [
+        Claim(f"MACPH stabilises sooner than {x.upper()} after each change point {where}", ns, "macph", x, "converged")
+        for x in ("maddpg", "matd3")
+    ]
+    return c
+
+
 CLAIMS: tuple[Claim, ...] = (
     *_standard_claims("navigation"),
     Claim(
         "APSN converges in fewer episodes: MAP before MADDPG (navigation)", "navigation", "map", "maddpg", "converged"
     ),
     *_standard_claims("communication"),
-    Claim("MACPH above MADDPG in every stage (non-stationary navigation)", "navigation-ns", "macph", "maddpg"),
-    Claim("MACPH above MATD3 in every stage (non-stationary navigation)", "navigation-ns", "macph", "matd3"),
-    Claim("MACPH above MADDPG in every stage (non-stationary communication)", "communication-ns", "macph", "maddpg"),
-    Claim("MACPH above MATD3 in every stage (non-stationary communication)", "communication-ns", "macph", "matd3"),
+    *_nonstationary_claims("navigation"),
+    *_nonstationary_claims("communication"),
 )
 """The paper's claims checked here (Tables 2-5; Figures 4-5's claims are the sensitivity studies')."""
 
 
 def _paper_value(scenario: str, preset: str, kind: str) -> list[float | None]:
     if scenario.endswith("-ns"):
-        row = paper.nonstationary_table(scenario).row(preset)
-        return [s.mean for s in row.stages] if row else [None] * 3
+        table = paper.nonstationary_table(scenario)
+        row = table.row(preset) if table else None
+        if kind == "rate":
+            return [row.perf_change_rate if row else None]
+        if kind == "converged":  # stages 2 onwards (stage 1 has no change to recover from)
+            return [s.converged_episode for s in row.stages[1:]] if row else [None] * 2
+        return [s.std if kind == "std" else s.mean for s in row.stages] if row else [None] * 3
     row = paper.standard_table(scenario).row(preset)
     if row is None:
         return [None]
@@ -135,6 +179,8 @@ def _assess(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, 
                 )
             )
         return out
+    if ra.change_points:
+        return _assess_stages(claim, ra, rb)
     m = _window(ra)
     ca, cb = eval_points(ra.returns, ra.eval_every), eval_points(rb.returns, rb.eval_every)
     if claim.kind == "std":
@@ -149,6 +195,72 @@ def _assess(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, 
     return [("final", fmt(stat(ca)), fmt(stat(cb)), dfmt.format(d.value, d.low, d.high), verdict(d, n))]
 
 
+def _assess_stages(claim: Claim, ra: RunRecord, rb: RunRecord) -> list[tuple[str, str, str, str, str]]:
+    """σ̄ per stage, the performance change rate, or the converged episode of stages 2.. (module docstring)."""
+    n = min(ra.runs, rb.runs)
+    m = _window(ra)
+    cps = list(ra.change_points)
+    bounds = stage_bounds(cps, ra.returns.shape[1])
+    if claim.kind == "rate":
+        xa = np.stack(list(record_scores(ra).values()), axis=1)  # [R, stages] per-run stage-window means
+        xb = np.stack(list(record_scores(rb).values()), axis=1)
+
+        def rate(x: np.ndarray) -> float:
+            return performance_change_rate(float(x[:, 0].mean()), float(x[:, -1].mean()))
+
+        d = _bootstrap_diff(xa, xb, lambda x: abs(rate(x)))
+        return [
+            (
+                f"stage 1 → {len(bounds)}",
+                f"{rate(xa):+.2f}%",
+                f"{rate(xb):+.2f}%",
+                f"|B| − |A| {d.value:+.2f} pp [{d.low:.2f}, {d.high:.2f}]",
+                verdict(d, n),
+            )
+        ]
+    every = ra.eval_every if claim.kind == "std" else ra.fine_every
+    if any(x % every for x in (*cps, ra.returns.shape[1], m * ra.eval_every)):
+        return [("-", "-", "-", f"change points or window off the {every}-episode grid", "-")]
+    ca, cb = eval_points(ra.returns, every), eval_points(rb.returns, every)
+    out = []
+    if claim.kind == "std":
+        for k, (_, stop) in enumerate(bounds):
+            j = stop // every
+
+            def sigma(x: np.ndarray, j: int = j) -> float:
+                return float(np.std(x[:, j - m : j].mean(axis=0), ddof=1))
+
+            d = _bootstrap_diff(ca, cb, sigma)
+            out.append(
+                (
+                    f"stage {k + 1}",
+                    f"{sigma(ca):.2f}",
+                    f"{sigma(cb):.2f}",
+                    f"{d.value:+.2f} [{d.low:.2f}, {d.high:.2f}]",
+                    verdict(d, n),
+                )
+            )
+        return out
+    span = m * ra.eval_every // every  # the stage window in fine points
+    for k, (start, stop) in enumerate(bounds[1:], start=1):
+        j = stop // every
+
+        def conv(x: np.ndarray, j: int = j) -> float:
+            return float(converged_episode(x[:, :j], span, every))
+
+        d = _bootstrap_diff(ca, cb, conv)
+        out.append(
+            (
+                f"stage {k + 1} (from episode {start:,})",
+                f"{conv(ca):,.0f}",
+                f"{conv(cb):,.0f}",
+                f"{d.value:+,.0f} [{d.low:,.0f}, {d.high:,.0f}]",
+                verdict(d, n),
+            )
+        )
+    return out
+
+
 def _ci(iv: Interval) -> str:
     return f"[{iv.low:.2f}, {iv.high:.2f}]"
 
@@ -156,6 +268,8 @@ def _ci(iv: Interval) -> str:
 def _fmt_paper(v: float | None, kind: str) -> str:
     if v is None:
         return "-"
+    if kind == "rate":
+        return f"{v:+.2f}%"
     return f"{v:,.0f}" if kind == "converged" else f"{v:.2f}"
 
 
@@ -235,6 +349,96 @@ def _readings_table(root: Path, v1_root: Path | None) -> list[str]:
     return lines
 
 
+_FIGURES = {"fig4": "Figure 4", "fig5": "Figure 5"}
+
+
+def _point_label(target: str, value: tuple[float, ...]) -> str:
+    if target == "fig4":
+        return f"\\|T\\|={value[0]:g}"  # escaped: a bare pipe would split the markdown cell
+    return f"σ0={value[0]:g}, σdes={value[1]:g}"
+
+
+def _mean_ci(scores: np.ndarray) -> str:
+    iv = interval(scores)
+    return f"{iv.value:.2f} {_ci(iv)}"
+
+
+def _missing_row(text: str, grid: Grid, root: Path) -> str:
+    jobs = ",".join(grid.missing)
+    return (
+        f"| {text} | - | - | - | - | - | not run yet ({len(grid.missing)} jobs) | - | "
+        f"`macph reproduce {grid.target} --only {jobs} --out {root}` |"
+    )
+
+
+def _sensitivity_tables(root: Path) -> list[str]:
+    lines = [
+        "| claim | paper | ours: best point | the paper's point [95% CI] | best other point [95% CI] "
+        "| paper's − best other [95% CI] (Welch p) | verdict | best − second [95% CI] | command |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    grids: dict[tuple[str, str], Grid] = {}
+    for target, figure in _FIGURES.items():
+        for scenario in ("navigation", "communication"):
+            grid = load_grid(root, target, scenario)
+            grids[target, scenario] = grid
+            label = _point_label(target, PAPER_POINTS[target])
+            text = f"{figure}: {label} gives the highest reward ({scenario})"
+            claim = assess_point(grid)
+            if claim is None:
+                lines.append(_missing_row(text, grid, root))
+                continue
+            if target == "fig4":
+                quoted = paper.FIGURE4_NORMALISED[scenario]
+                pap = ", ".join(f"{k}: {v:.2f}" for k, v in quoted.items()) + " (normalised)"
+            else:
+                q = paper.FIGURE5_QUOTES[scenario]
+                pap = f"best {q['best'].value:.2f} at {label}; worst {q['worst'].value:.2f}"
+            c, bs = claim.against_other, claim.best_vs_second
+            lines.append(
+                f"| {text} | {pap} | {_point_label(target, claim.best.value)} ({claim.best.mean:.2f}) | "
+                f"{_mean_ci(claim.paper_point.scores)} | {_point_label(target, claim.best_other.value)}: "
+                f"{_mean_ci(claim.best_other.scores)} | {c.difference.value:+.2f} {_ci(c.difference)} "
+                f"(Welch p {c.p_value:.2g}) | {c.verdict} | {bs.difference.value:+.2f} {_ci(bs.difference)}, "
+                f"{bs.verdict.replace('holds', 'exceeds noise')} | `macph report {root / target}` |"
+            )
+    text = "Figure 5: navigation far more sensitive to σ0 × σdes than communication (range of cell means)"
+    nav, com = grids["fig5", "navigation"], grids["fig5", "communication"]
+    rc = assess_range(nav, com)
+    if rc is None:
+        missing = Grid("fig5", "both", (), nav.missing + com.missing)
+        lines.append(_missing_row(text, missing, root))
+    else:
+        lines.append(
+            f"| {text} | ranges 26.48 / 2.91 | - | navigation {rc.range_a.value:.2f} {_ci(rc.range_a)} "
+            f"(cell s.e. {rc.stderr_a:.2f}) | communication {rc.range_b.value:.2f} {_ci(rc.range_b)} "
+            f"(cell s.e. {rc.stderr_b:.2f}) | {rc.difference.value:+.2f} {_ci(rc.difference)} | {rc.verdict} | - "
+            f"| `macph report {root / 'fig5'}` |"
+        )
+    lines += ["", *_grid_means(grids)]
+    return lines
+
+
+def _grid_means(grids: dict[tuple[str, str], Grid]) -> list[str]:
+    """Every point's mean and CI, so the claims above can be read against the whole grid."""
+    lines = [
+        "| figure | scenario | point | runs | final mean (M = 10) [95% CI] | normalised (Figure 4) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (target, scenario), grid in grids.items():
+        points = sorted(grid.points, key=lambda p: p.value)
+        if not points:
+            continue
+        lo, hi = min(p.mean for p in points), max(p.mean for p in points)
+        for p in points:
+            norm = f"{(p.mean - lo) / (hi - lo):.2f}" if target == "fig4" and hi > lo else "-"
+            lines.append(
+                f"| {_FIGURES[target]} | {scenario} | {_point_label(target, p.value)} | {len(p.scores)} "
+                f"| {_mean_ci(p.scores)} | {norm} |"
+            )
+    return lines
+
+
 def render_reproduction(root: str | Path, v1_root: str | Path | None = None) -> str:
     """The text of REPRODUCTION.md from the scale-1 runs under ``root`` (and the first readings' under ``v1_root``)."""
     root = Path(root)
@@ -261,6 +465,17 @@ def render_reproduction(root: str | Path, v1_root: str | Path | None = None) -> 
         "the first readings are the runs reported before the register (`results/scale1-readings-v1/`).",
         "",
         *_readings_table(root, v1),
+        "",
+        "## The sensitivity studies (Figures 4-5)",
+        "",
+        "MACPH over the paper's grids, final-window means over the last M = 10 evaluation points (Section 5.1). "
+        '"The paper\'s point gives the highest reward" is tested against the best *other* point (strict, not '
+        "corrected for the grid's many comparisons); \"best − second\" says whether the grid's best stands out "
+        "of run-to-run noise. A range of noisy means is biased upwards (about 3 cell standard errors with 9 cells "
+        "and no effect at all), so each range is shown with its cells' standard error. "
+        "Definitions: `macph/experiments/sensitivity.py`.",
+        "",
+        *_sensitivity_tables(root),
         "",
     ]
     return "\n".join(lines)

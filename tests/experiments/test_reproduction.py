@@ -54,3 +54,50 @@ def test_claims_command(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     res = CliRunner().invoke(app, ["claims", str(tmp_path / "missing")])
     assert res.exit_code == 2 and res.output.startswith("error:")
+
+
+def _ns_run(root: Path, job: str, stages: list[np.ndarray]) -> None:
+    """A finished navigation-ns run: each stage's run-average given, runs offset by -2..2 (mean 0)."""
+    avg = np.concatenate(stages)
+    ret = avg[None, :] + np.array([-2.0, -1.0, 0.0, 1.0, 2.0])[:, None]
+    cfg = {
+        "preset": job,
+        "scenario": "navigation-ns",
+        "runs": 5,
+        "episodes": 80_000,
+        "change_points": [40_000, 60_000],
+        "eval_every": 500,
+        "fine_every": 100,
+        "learner": _learner_of(job),
+    }
+    write_record(root / "table4" / f"navigation-ns-{job}", cfg, ret)
+
+
+def _learner_of(job: str) -> dict:
+    from macph.configs import to_dict
+    from macph.learner import make_preset
+
+    return to_dict(make_preset(job))
+
+
+def test_nonstationary_rate_and_stabilisation_claims_hand_computed(tmp_path: Path) -> None:
+    from macph.experiments.reproduction import CLAIMS, _assess, _load, _run_dir
+
+    root = tmp_path / "scale1"
+    flat = np.full
+    # MACPH: -50, -60, -52 (rate (-52 + 50)/50 = -4 %), flat in every stage: stage 2 stable at once (40,100)
+    _ns_run(root, "macph", [flat(40_000, -50.0), flat(20_000, -60.0), flat(20_000, -52.0)])
+    # MADDPG: -60, a ramp -80 -> -60 in stage 2 (mean -70; first 100-episode block at the mean ends at
+    # 40,000 + 101 * 100 = 50,100), -51 (rate +15 %)
+    ramp = -80.0 + 20.0 * np.arange(20_000) / 20_000
+    _ns_run(root, "maddpg", [flat(40_000, -60.0), ramp, flat(20_000, -51.0)])
+    by_kind = {c.kind: c for c in CLAIMS if c.scenario == "navigation-ns" and c.b == "maddpg"}
+    ra, rb = _load(_run_dir(root, "navigation-ns", "macph")), _load(_run_dir(root, "navigation-ns", "maddpg"))
+    [(_, a, b, diff, v)] = _assess(by_kind["rate"], ra, rb)
+    assert (a, b) == ("-4.00%", "+15.00%") and diff.startswith("|B| − |A| +11.00 pp") and v == "holds"
+    stage2, stage3 = _assess(by_kind["converged"], ra, rb)
+    assert stage2[1:3] == ("40,100", "50,100") and stage2[3].startswith("+10,000") and stage2[4] == "holds"
+    assert stage3[1:3] == ("60,100", "60,100") and stage3[4].startswith("inconclusive")
+    sigma = _assess(by_kind["std"], ra, rb)
+    assert [row[0] for row in sigma] == ["stage 1", "stage 2", "stage 3"]
+    assert sigma[0][1:3] == ("0.00", "0.00") and sigma[1][4] == "holds"  # the ramp's σ̄ is > 0
