@@ -349,6 +349,36 @@ def _readings_table(root: Path, v1_root: Path | None) -> list[str]:
     return lines
 
 
+EQUIVALENCE_MARGIN = 2.0
+"""bf16 counts as equivalent to fp32 only if the 95 % CI of bf16 − fp32 lies inside ±this (points) and holds 0."""
+
+
+def _precision_table(root: Path) -> list[str]:
+    from macph.experiments.protocols import PRECISION_PRESETS
+
+    lines = [
+        "| preset | bf16 [95% CI] | fp32 [95% CI] | bf16 − fp32 [95% CI] | Welch p | equivalent (CI within "
+        f"±{EQUIVALENCE_MARGIN:g}, holds 0) | command |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for preset in PRECISION_PRESETS:
+        job = f"navigation-{preset}-bf16"
+        path, base = root / "precision-navigation" / job, _run_dir(root, "navigation", preset)
+        ra, rb = _load(path), _load(base)
+        if ra is None or rb is None:
+            make = f"macph reproduce precision-navigation --only {job} --out {root}"
+            lines.append(f"| {preset.upper()} | - | - | - | - | not run yet | `{make}` |")
+            continue
+        c = compare(record_scores(ra)["final"], record_scores(rb)["final"])
+        d = c.difference
+        ok = -EQUIVALENCE_MARGIN <= d.low <= 0 <= d.high <= EQUIVALENCE_MARGIN
+        lines.append(
+            f"| {preset.upper()} | {c.a.value:.2f} {_ci(c.a)} | {c.b.value:.2f} {_ci(c.b)} | {d.value:+.2f} {_ci(d)} | "
+            f"{c.p_value:.3g} | {'yes' if ok else 'not shown'} | `macph compare {path} {base}` |"
+        )
+    return lines
+
+
 _FIGURES = {"fig4": "Figure 4", "fig5": "Figure 5"}
 
 
@@ -476,6 +506,13 @@ def render_reproduction(root: str | Path, v1_root: str | Path | None = None) -> 
         "Definitions: `macph/experiments/sensitivity.py`.",
         "",
         *_sensitivity_tables(root),
+        "",
+        "## bfloat16 matmuls against float32 (not a claim of the paper)",
+        "",
+        "`learner.precision=bf16` on Table 2's protocol and seeds, against Table 2's float32 runs; final-window "
+        "means (M = 40). Every reproduction stays float32 unless this says equivalent for both presets.",
+        "",
+        *_precision_table(root),
         "",
     ]
     return "\n".join(lines)

@@ -8,7 +8,7 @@ import numpy as np
 from typer.testing import CliRunner
 
 from macph.cli import app
-from macph.experiments.records import write_record
+from macph.experiments.records import load_record, write_record
 from macph.experiments.reproduction import MARKER, write_reproduction
 
 
@@ -101,3 +101,20 @@ def test_nonstationary_rate_and_stabilisation_claims_hand_computed(tmp_path: Pat
     sigma = _assess(by_kind["std"], ra, rb)
     assert [row[0] for row in sigma] == ["stage 1", "stage 2", "stage 3"]
     assert sigma[0][1:3] == ("0.00", "0.00") and sigma[1][4] == "holds"  # the ramp's σ̄ is > 0
+
+
+def test_precision_rows(tmp_path: Path) -> None:
+    root = tmp_path / "scale1"
+    _run(root, "maddpg", -60.0, 1.0, 0)
+    _run(root, "macph", -60.0, 1.0, 1)
+    for job, level in (("maddpg", -60.0), ("macph", -50.0)):  # bf16 MACPH 10 points off: not equivalent
+        src = root / "table2" / f"navigation-{job}"
+        rec = load_record(src)
+        cfg = dict(rec.config)
+        cfg["learner"] = {**cfg["learner"], "precision": "bf16"}
+        write_record(root / "precision-navigation" / f"navigation-{job}-bf16", cfg, rec.returns - (-60.0) + level)
+    text = write_reproduction(tmp_path / "R.md", root).read_text()
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith(("| MADDPG |", "| MACPH |"))}
+    # an unpaired bootstrap: equal runs still give a CI of about ±1.5 (the spread of 5 runs), inside ±2
+    assert "| yes |" in rows["| MADDPG"] and "| +0.00 [" in rows["| MADDPG"]
+    assert "| not shown |" in rows["| MACPH"] and "+10.00" in rows["| MACPH"]
