@@ -4,6 +4,12 @@ File layout: an 8-byte magic, a 4-byte format version, the 32-byte SHA-256 of th
 payload (``torch.save`` bytes). Writes go to a temporary file in the same directory, are fsynced and
 renamed over the target, so a crash at any moment leaves either the old or the new file, whole. The
 previous checkpoint is kept as ``<name>.prev`` so a damaged latest file falls back to it.
+
+The payload holds only tensors and plain Python values (numbers, strings, lists, dicts): numpy arrays
+are stored as tensors (:func:`to_storable`, zero-copy) and come back as numpy arrays. So a checkpoint
+is read with ``torch.load(..., weights_only=True)``, which cannot run code from the file. Format 1
+(before this) pickled numpy arrays and, earlier still, whole worlds; such a file is still read, with
+full unpickling, so resume only a format-1 checkpoint you trust (a note says so when one is read).
 """
 
 from __future__ import annotations
@@ -12,15 +18,21 @@ import hashlib
 import io
 import os
 import struct
+import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from macph.rundir import _fsync_dir, atomic_write_bytes  # noqa: F401 - atomic_write_bytes: re-exported
 
 MAGIC = b"MACPHCK\x00"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: tensors and plain values only, read with ``weights_only=True``; 1: any pickle (read in full)."""
+_TRUSTED_ONLY = (1,)
+"""Format versions whose payload can only be read with full unpickling."""
+_NDARRAY = "__ndarray__"
 _HEADER = len(MAGIC) + 4 + 32
 
 
@@ -67,6 +79,34 @@ class _OffsetReader(io.RawIOBase):
         return self.fh.tell() - self.offset
 
 
+def to_storable(obj: Any) -> Any:
+    """``obj`` with every numpy array (at any depth of dicts, lists and tuples) replaced by
+    ``{"__ndarray__": tensor}`` sharing its memory, so ``torch.load(weights_only=True)`` can read it back."""
+    if isinstance(obj, np.ndarray):
+        if obj.dtype == object:
+            raise TypeError("a checkpoint cannot hold a numpy array of Python objects")
+        arr = obj if obj.flags.c_contiguous and obj.flags.writeable else np.array(obj, order="C")
+        return {_NDARRAY: torch.from_numpy(arr)}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: to_storable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(to_storable(v) for v in obj)
+    return obj
+
+
+def from_storable(obj: Any) -> Any:
+    """The inverse of :func:`to_storable`: tagged tensors back to numpy arrays (sharing memory)."""
+    if isinstance(obj, dict):
+        if len(obj) == 1 and _NDARRAY in obj:
+            return obj[_NDARRAY].numpy()
+        return {k: from_storable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(from_storable(v) for v in obj)
+    return obj
+
+
 def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
     """Serialise ``state`` and write it atomically; the old file becomes ``<path>.prev``.
 
@@ -78,7 +118,7 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
     with open(tmp, "wb") as fh:
         fh.write(MAGIC + struct.pack("<I", FORMAT_VERSION) + bytes(32))
         writer = _HashingWriter(fh)
-        torch.save(state, writer)
+        torch.save(to_storable(state), writer)
         fh.seek(len(MAGIC) + 4)
         fh.write(writer.sha.digest())
         fh.flush()
@@ -99,17 +139,28 @@ def _read(path: Path) -> dict[str, Any]:
         if len(head) < _HEADER or head[: len(MAGIC)] != MAGIC:
             raise CheckpointError(f"checkpoint {path} is not a macph checkpoint (or is truncated)")
         (version,) = struct.unpack("<I", head[len(MAGIC) : len(MAGIC) + 4])
-        if version != FORMAT_VERSION:
-            raise CheckpointError(f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION}")
+        if version != FORMAT_VERSION and version not in _TRUSTED_ONLY:
+            raise CheckpointError(
+                f"checkpoint {path} has format version {version}; this macph reads {FORMAT_VERSION} "
+                f"(and {', '.join(map(str, _TRUSTED_ONLY))})"
+            )
         sha = hashlib.sha256()
         for chunk in iter(lambda: fh.read(1 << 22), b""):
             sha.update(chunk)
         if sha.digest() != head[len(MAGIC) + 4 :]:
             raise CheckpointError(f"checkpoint {path} is corrupted (checksum mismatch; truncated or altered)")
+        safe = version not in _TRUSTED_ONLY
+        if not safe:
+            print(
+                f"note: {path} is a format-{version} checkpoint (an older macph): it is unpickled in full, "
+                "which can run code stored in the file; resume only checkpoints you trust",
+                file=sys.stderr,
+            )
         try:
-            return torch.load(io.BufferedReader(_OffsetReader(fh, _HEADER)), map_location="cpu", weights_only=False)
+            state = torch.load(io.BufferedReader(_OffsetReader(fh, _HEADER)), map_location="cpu", weights_only=safe)
         except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
             raise CheckpointError(f"checkpoint {path} could not be read: {exc}") from None
+        return from_storable(state) if safe else state
 
 
 def load_checkpoint(path: str | Path, fallback: bool = True) -> tuple[dict[str, Any], Path]:

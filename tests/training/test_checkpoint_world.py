@@ -7,9 +7,10 @@ import pickle
 import numpy as np
 
 from macph.rundir import CHECKPOINT
-from macph.training.checkpoint import load_checkpoint, save_checkpoint
+from macph.training.checkpoint import load_checkpoint
 from macph.training.config import build_config
 from macph.training.loop import Trainer
+from tests.training.test_checkpoint import write_format1
 
 
 def _resumed_returns(tmp_path, tiny, name: str, old_format: bool) -> np.ndarray:  # noqa: ANN001
@@ -21,7 +22,7 @@ def _resumed_returns(tmp_path, tiny, name: str, old_format: bool) -> np.ndarray:
         state, _ = load_checkpoint(path)
         assert set(state["env"]) == {"world"} and isinstance(state["env"]["world"]["positions"], np.ndarray)
         state["env"] = pickle.dumps(first.env)
-        save_checkpoint(path, state)
+        write_format1(path, state)  # as it was written then
     first.release()
     del first
     second = Trainer(cfg, tmp_path / name, resume=True, progress=False)
