@@ -222,13 +222,13 @@ class BatchedWorld(KeepsViews):
     def set_dynamics(
         self,
         damping: float,
-        mass: float,
+        mass: float | tuple[float, ...],
         accel: float,
         max_speed: float | None,
         disabled: tuple[int, ...] | list[int] = (),
         pairs: bool = True,
     ) -> None:
-        """Dynamics of every agent in every world: velocity ``damping``, ``mass``, action-to-force gain
+        """Dynamics of every agent in every world: velocity ``damping``, ``mass`` (one for all or one per agent), action-to-force gain
         ``accel`` (MPE's sensitivity), ``max_speed`` (None = unlimited) and the ``disabled`` agents, whose
         actions have no effect (no action force, no message). ``pairs``: rebuild the contact pairs, whose
         forces depend on the mass (off only while the world is being built)."""
@@ -242,7 +242,10 @@ class BatchedWorld(KeepsViews):
         self.max_speed = None if max_speed is None else float(max_speed)
         self.disabled = dead
         self._disabled_idx = np.flatnonzero(dead)
-        self.mass = np.full(N, float(mass))
+        m = np.asarray(mass, dtype=np.float64)
+        if m.ndim and m.shape != (N,):
+            raise ValueError(f"mass gives {m.size} per-agent values for {N} agents")
+        self.mass = np.full(N, float(m)) if m.ndim == 0 else m.copy()
         # Action vector -> force: u = sensitivity * sign * (a1 - a2, a3 - a4).
         A = np.zeros((5, 2))
         sign = 1.0 if ph.convention == "mpe" else -1.0

@@ -56,8 +56,9 @@ class Phase:
     False: they push only agents that collide with each other (navigation); the penalty still counts."""
     damping: float = 0.25
     """Change kind, dynamics: fraction of every agent's velocity lost per step, in [0, 1]; MPE's 0.25."""
-    mass: float = 1.0
-    """Change kind, dynamics: mass of every agent (> 0); action and contact forces are divided by it; MPE's 1."""
+    mass: float | tuple[float, ...] = 1.0
+    """Change kind, dynamics: mass of every agent (> 0), or one mass per agent (a list as long as the
+    scenario's agents); action and contact forces are divided by it; MPE's 1."""
     accel: float = 5.0
     """Change kind, dynamics: action-to-force gain of every agent (>= 0), MPE's ``sensitivity``: 5, what MPE
     uses when ``agent.accel`` is None, as it is in both scenarios."""
@@ -93,8 +94,15 @@ class Phase:
         for name in ("visible", "obstacles_push_all"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise _bad(f"Phase.{name}", getattr(self, name), "must be a bool")
-        for name, lo, strict in (("damping", 0.0, False), ("mass", 0.0, True), ("accel", 0.0, False)):
+        for name, lo, strict in (("damping", 0.0, False), ("accel", 0.0, False)):
             _check_number(f"Phase.{name}", getattr(self, name), lo, strict)
+        mass = self.mass
+        if isinstance(mass, (tuple, list, np.ndarray)):
+            if len(mass) == 0 or not all(_is_number(m) and math.isfinite(m) and m > 0 for m in mass):
+                raise _bad("Phase.mass", mass, "must be a finite number > 0 or a non-empty list of them, one per agent")
+            object.__setattr__(self, "mass", tuple(float(m) for m in mass))
+        else:
+            _check_number("Phase.mass", mass, 0.0, True, "a finite number > 0 or a list of them, one per agent")
         if self.damping > 1:
             raise _bad("Phase.damping", self.damping, "must be in [0, 1]")
         if self.max_speed is not None:
@@ -144,7 +152,7 @@ class Phase:
             "contact_penalty": float(self.contact_penalty),
             "obstacles_push_all": bool(self.obstacles_push_all),
             "damping": float(self.damping),
-            "mass": float(self.mass),
+            "mass": list(self.mass) if isinstance(self.mass, tuple) else float(self.mass),
             "accel": float(self.accel),
             "max_speed": None if self.max_speed is None else float(self.max_speed),
             "landmark_range": float(self.landmark_range),

@@ -241,9 +241,15 @@ class VecEnv:
 
 
 def check_phases(phases: tuple[Phase, ...] | list[Phase], scenario: Scenario) -> None:
-    """Refuse phases that do not fit ``scenario``: a disabled agent it does not have, or a collision
-    penalty for agents that never collide (communication), which would change nothing."""
+    """Refuse phases that do not fit ``scenario``: a disabled agent it does not have, per-agent masses for
+    another number of agents, or a collision penalty for agents that never collide (communication), which
+    would change nothing."""
     for k, ph in enumerate(phases):
+        if isinstance(ph.mass, tuple) and len(ph.mass) != scenario.n_agents:
+            raise ValueError(
+                f"phase {k}: mass gives {len(ph.mass)} per-agent values, but {scenario.name} has "
+                f"{scenario.n_agents} agents"
+            )
         bad = [i for i in ph.disabled_agents if i >= scenario.n_agents]
         if bad:
             raise ValueError(

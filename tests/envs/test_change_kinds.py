@@ -93,6 +93,31 @@ def test_mass_also_divides_contact_forces() -> None:
     assert pushes[1] == pytest.approx(pushes[0] / 4.0, rel=1e-12)
 
 
+@pytest.mark.parametrize("convention", ["mpe", "pettingzoo"])
+def test_per_agent_masses_scale_each_agents_push(convention: str) -> None:
+    masses = (1.0, 2.0, 4.0)
+    env = _env(Phase(mass=masses), convention=convention)
+    _place(env, FAR)
+    env.step(_push(env, RIGHT if convention == "mpe" else [0.0, 0.0, 1.0, 0.0, 0.0]))
+    expected = [[5.0 * DT / m, 0.0] for m in masses]  # accel 5, u = (1, 0), from rest
+    np.testing.assert_allclose(env.world.vel[0], expected, rtol=1e-6, atol=1e-12)
+    # equal per-agent masses step exactly as the one mass
+    one, each = _env(Phase(mass=2.0)), _env(Phase(mass=[2.0, 2.0, 2.0]))
+    for e in (one, each):
+        _place(e, FAR)
+        e.step(_push(e, RIGHT_UP))
+    np.testing.assert_array_equal(one.world.vel, each.world.vel)
+
+
+def test_per_agent_masses_divide_contact_forces_by_each_mass() -> None:
+    touching = np.array([[0.0, 0.0], [0.2, 0.0], [0.8, 0.8]])  # agents 0 and 1 overlap by 0.1
+    env = _env(Phase(mass=(1.0, 4.0, 1.0)))
+    _place(env, touching)
+    env.step(_push(env, [1.0, 0.0, 0.0, 0.0, 0.0]))
+    assert env.world.vel[0, 0, 0] == pytest.approx(-1.0, rel=1e-9)  # as with unit mass
+    assert env.world.vel[0, 1, 0] == pytest.approx(0.25, rel=1e-9)  # the equal and opposite force, / 4
+
+
 def test_max_speed_caps_the_speed_along_the_velocity() -> None:
     env = _env(Phase(max_speed=0.3))
     _place(env, FAR)
@@ -238,6 +263,9 @@ def test_phase_fields_are_checked_and_round_trip() -> None:
         ({"damping": 1.5}, "damping"),
         ({"damping": -0.1}, "damping"),
         ({"mass": 0.0}, "mass"),
+        ({"mass": (1.0, -1.0, 1.0)}, "mass"),
+        ({"mass": ()}, "mass"),
+        ({"mass": "1"}, "mass"),
         ({"accel": -1.0}, "accel"),
         ({"accel": float("nan")}, "accel"),
         ({"max_speed": 0.0}, "max_speed"),
@@ -257,6 +285,9 @@ def test_phase_fields_are_checked_and_round_trip() -> None:
     assert Phase.from_dict(p.to_dict()) == p and hash(p) == hash(Phase.from_dict(p.to_dict()))
     s = Schedule((3,), (Phase(), p))
     assert Schedule.from_dict(s.to_dict()) == s
+    heavy = Phase(mass=[1, 2.5, 3])
+    assert heavy.mass == (1.0, 2.5, 3.0) and heavy.to_dict()["mass"] == [1.0, 2.5, 3.0]
+    assert Phase.from_dict(heavy.to_dict()) == heavy and Phase().to_dict()["mass"] == 1.0
 
 
 def test_phases_that_do_not_fit_the_scenario_are_refused() -> None:
@@ -265,3 +296,5 @@ def test_phases_that_do_not_fit_the_scenario_are_refused() -> None:
     with pytest.raises(ValueError, match="never collide"):
         _env(Phase(collision_penalty=2.0), scenario="communication")
     make_vec_env("navigation", 1, 0, n_agents=4, schedule=Schedule.stationary(Phase(disabled_agents=(3,))))
+    with pytest.raises(ValueError, match="mass gives 2 per-agent values, but navigation has 3 agents"):
+        _env(Phase(mass=(1.0, 2.0)))
