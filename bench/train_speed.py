@@ -35,6 +35,8 @@ Usage::
     python bench/train_speed.py --prefill 1000000     # also MACPH nav R=5 with full |D| = 1e6 buffers
     python bench/train_speed.py --threads 1 --update-threads 2   # thread settings (see docs/speed.md)
     python bench/train_speed.py --device cuda --quick            # networks and batches on a GPU (replay on the host)
+    python bench/train_speed.py --presets macph --scenarios navigation --runs 5 --precision fp32,bf16 --no-benchmarl
+                                                                 # learner.precision side by side, one call
 
 Results and their discussion: docs/speed.md.
 """
@@ -57,6 +59,8 @@ sys.path.insert(0, str(ROOT))
 
 PAPER_EPISODES = {"navigation": 60_000, "communication": 30_000}
 PAPER_FILL = 1024  # episodes before the first update (batch 1024 × 25 steps)
+TARGET_MIN = 10  # speed issue, round 2: MACPH navigation, 5 runs x 60k episodes, projected minutes
+TARGET_UPDATE_MS = 25  # ... and one MACPH update at R = 5
 BENCHMARL_REF_S = 171.0  # BenchMARL MADDPG on VMAS simple_spread, 2-core machine, s per 100k frames
 
 
@@ -247,6 +251,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="TrainConfig.threads (torch intra-op threads)")
     ap.add_argument("--update-threads", type=int, default=0, help="learner.update_threads (0: same as --threads)")
     ap.add_argument("--device", default="cpu", help="TrainConfig.device: cpu, cuda, cuda:N, mps")
+    ap.add_argument(
+        "--precision", default="fp32", help="learner.precision values for the table, comma-separated (fp32,bf16)"
+    )
     ap.add_argument("--no-compare", action="store_true", help="skip 5 runs lockstep vs one after another")
     ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
     ap.add_argument("--only-benchmarl", action="store_true")
@@ -266,6 +273,9 @@ def main() -> None:
         return
     if args.quick:
         args.fill, args.timed, args.presets = 200, 200, "macph"
+    precisions = [p.strip() for p in args.precision.split(",") if p.strip()]
+    if not precisions or any(p not in ("fp32", "bf16") for p in precisions):
+        ap.error(f"--precision takes fp32 and/or bf16, got {args.precision!r}")
     base = dict(
         fill=args.fill,
         timed=args.timed,
@@ -288,29 +298,34 @@ def main() -> None:
         for scen in args.scenarios.split(","):
             for preset in args.presets.split(","):
                 for R in (int(x) for x in args.runs.split(",")):
-                    reps = []
-                    for k in range(args.repeat):
-                        reps.append(run_sub({**base, "preset": preset, "scenario": scen, "runs": R}))
-                        print(
-                            f"  {preset} {scen} R={R} rep {k}: {1e6 * reps[-1]['learn_s_per_step']:.0f} us/step",
-                            file=sys.stderr,
-                            flush=True,
-                        )
-                    rows.append(reps)
-                    results["table"].append(reps)
+                    per_precision = {p: [] for p in precisions}
+                    for k in range(args.repeat):  # precisions interleaved, so both see the same machine load
+                        for prec in precisions:
+                            extra = {"learner.precision": prec}
+                            r = run_sub({**base, "preset": preset, "scenario": scen, "runs": R, "extra": extra})
+                            r["precision"] = prec
+                            per_precision[prec].append(r)
+                            print(
+                                f"  {preset} {scen} R={R} {prec} rep {k}: {1e6 * r['learn_s_per_step']:.0f} us/step",
+                                file=sys.stderr,
+                                flush=True,
+                            )
+                    for reps in per_precision.values():
+                        rows.append(reps)
+                        results["table"].append(reps)
         print("\n## Training speed, paper schedule (learning regime; projected to the paper's episodes)\n")
         print(
-            "| preset | scenario | R | us/step learn (med, min) | update ms | projected min (med, min) "
+            "| preset | scenario | R | precision | us/step learn (med, min) | update ms | projected min (med, min) "
             "| split % world acting add sample update prio log | peak RSS MB | full |D|=1e6 GB |"
         )
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for reps in rows:
             r0 = reps[0]
             med, mn = median_min([r["learn_s_per_step"] for r in reps])
             pm, pmin = median_min([project(r, PAPER_EPISODES[r["scenario"]]) for r in reps])
             best = min(reps, key=lambda r: r["learn_s_per_step"])
             print(
-                f"| {r0['preset']} | {r0['scenario']} | {r0['runs']} | {1e6 * med:.0f}, {1e6 * mn:.0f} "
+                f"| {r0['preset']} | {r0['scenario']} | {r0['runs']} | {r0['precision']} | {1e6 * med:.0f}, {1e6 * mn:.0f} "
                 f"| {statistics.median(r['update_ms'] for r in reps):.1f} | {pm / 60:.1f}, {pmin / 60:.1f} "
                 f"| {fmt_split(best)} | {max(r['maxrss_mb'] for r in reps):.0f} | {r0['buffer_full_gb']:.2f} |"
             )
@@ -319,13 +334,15 @@ def main() -> None:
             for reps in rows
             if reps[0]["preset"] == "macph" and reps[0]["scenario"] == "navigation" and reps[0]["runs"] == 5
         ]
-        if tgt:
-            pm = statistics.median(project(r, 60_000) for r in tgt[0])
+        for reps in tgt:
+            pm = statistics.median(project(r, 60_000) for r in reps)
+            um = statistics.median(r["update_ms"] for r in reps)
             print(
-                f"\nTarget: MACPH navigation, 5 runs, 60k episodes <= 20 min: projected {pm / 60:.1f} min "
-                f"({'meets' if pm <= 1200 else 'misses'}); full buffers {tgt[0][0]['buffer_full_gb']:.2f} GB "
-                f"+ the process (peak RSS here {tgt[0][0]['maxrss_mb']:.0f} MB with "
-                f"{args.fill + args.timed} episodes stored)"
+                f"\nTargets ({reps[0]['precision']}): MACPH navigation, 5 runs, 60k episodes <= {TARGET_MIN} min: "
+                f"projected {pm / 60:.1f} min ({'meets' if pm <= TARGET_MIN * 60 else 'misses'}); the R = 5 update "
+                f"<= {TARGET_UPDATE_MS} ms: {um:.1f} ms ({'meets' if um <= TARGET_UPDATE_MS else 'misses'}); "
+                f"full buffers {reps[0]['buffer_full_gb']:.2f} GB + the process (peak RSS here "
+                f"{reps[0]['maxrss_mb']:.0f} MB with {args.fill + args.timed} episodes stored)"
             )
 
     if args.prefill and not args.only_benchmarl:
