@@ -36,7 +36,9 @@ def resolve_train_config(
     if env is not None and scenario is not None:
         raise ConfigError(f"--env and --scenario exclude each other (got --scenario {scenario} and --env {env})")
     base = read_yaml(config_file) if config_file else {}
-    flags = {k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None}
+    flags: dict[str, object] = {
+        k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None
+    }
     merged = dict(flags)
     if env is not None:
         merged["env"] = env_reference(env)

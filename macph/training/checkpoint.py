@@ -20,7 +20,7 @@ import os
 import struct
 import sys
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import numpy as np
 import torch
@@ -118,7 +118,7 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
     with open(tmp, "wb") as fh:
         fh.write(MAGIC + struct.pack("<I", FORMAT_VERSION) + bytes(32))
         writer = _HashingWriter(fh)
-        torch.save(to_storable(state), writer)
+        torch.save(to_storable(state), cast(IO[bytes], writer))  # torch.save only calls write and flush
         fh.seek(len(MAGIC) + 4)
         fh.write(writer.sha.digest())
         fh.flush()

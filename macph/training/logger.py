@@ -12,11 +12,14 @@ import io
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from macph.rundir import EVALS, TENSORBOARD, atomic_write_bytes
+
+if TYPE_CHECKING:  # imported when the first TensorBoard point is written
+    from torch.utils.tensorboard import SummaryWriter
 
 __all__ = ["RunLogger"]
 
@@ -26,7 +29,8 @@ class RunLogger:
 
     def __init__(self, out: Path, runs: int, n_agents: int, eval_every: int, tensorboard: bool) -> None:
         self.out, self.runs, self.n_agents, self.every, self.tb = Path(out), runs, n_agents, eval_every, tensorboard
-        self._writer = None
+        self._writer: SummaryWriter | None = None
+        """The TensorBoard writer, opened at the first point (``tensorboard`` on)."""
         self.pending: dict[str, list[np.ndarray]] = {}
         """The updates' statistics since the last evaluation point (saved in checkpoints)."""
 

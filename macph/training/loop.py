@@ -165,7 +165,13 @@ class Trainer:
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
         self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
         me = weakref.ref(self)  # no reference cycle: the lock goes when the trainer does; self.log may be replaced
-        self.failures = RunFailures(cfg.runs, self.dir, lambda msg: me().log(msg))
+
+        def log_via_trainer(msg: str) -> None:
+            trainer = me()
+            assert trainer is not None  # self.failures is used only through its live Trainer
+            trainer.log(msg)
+
+        self.failures = RunFailures(cfg.runs, self.dir, log_via_trainer)
         self._stop = False
         self.logger = RunLogger(self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard)
         self.timer: dict[str, float] = dict.fromkeys(TIMED_PHASES, 0.0)

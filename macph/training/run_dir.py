@@ -13,7 +13,7 @@ import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import torch
@@ -91,7 +91,8 @@ class RunDirectory:
     def __init__(self, out: Path, cfg: TrainConfig, log: Callable[[str], None], lock: bool, readonly: bool) -> None:
         self.out, self.cfg, self.log, self.readonly = Path(out), cfg, log, readonly
         self._want_lock = lock and not readonly
-        self._lock = None
+        self._lock: IO[str] | None = None
+        """The open ``.lock`` file while the lock is held (:func:`macph.rundir.acquire_lock`)."""
 
     def claim(self, resume: bool, overwrite: bool) -> bool:
         """Check and claim the directory; returns whether there is a checkpoint to restore.
