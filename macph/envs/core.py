@@ -14,6 +14,7 @@ dominates numpy's cost for thousands of tiny worlds). ``pos [W, E, 2]``, ``vel [
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ class KeepsViews:
 
     def __getstate__(self) -> dict:
         owners = {id(v): k for k, v in self.__dict__.items() if isinstance(v, np.ndarray) and v.base is None}
-        state = {}
+        state: dict[str, Any] = {}
         for k, v in self.__dict__.items():
             if isinstance(v, np.ndarray) and v.base is not None:
                 base = v.base

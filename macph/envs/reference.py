@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from .scenarios import LANDMARK_COLORS
+from .scenarios import LANDMARK_COLORS, Communication
 from .vec_env import VecEnv, make_vec_env
 
 __all__ = [
@@ -367,6 +367,7 @@ class OracleCommunication(_PD):
     def act(self, env: VecEnv, obs: np.ndarray | None = None) -> np.ndarray:
         _check_comm(env, "OracleCommunication")
         w, sc = env.world, env.scenario
+        assert isinstance(sc, Communication)  # _check_comm
         N, W = w.N, w.W
         own_goal = sc.goal[:, sc.partner]  # [W, N]: landmark agent j must reach
         rows = (N + own_goal).T  # [N, W]
@@ -490,13 +491,13 @@ def tune_gains(
     phase 0): the pair with the highest mean team return over ``episodes`` episodes (every pair sees the
     same episodes). Returns ``best`` ``(kp, kd)``, ``best_mean`` and ``table`` ``{(kp, kd): mean}``."""
     cls = _scripted_for(scenario)
-    table = {}
+    table: dict[tuple[float, float], float] = {}
     for kp in kp_grid:
         for kd in kd_grid:
             table[(float(kp), float(kd))] = evaluate(cls(kp, kd, action_set), scenario, episodes, seed, **env_kwargs)[
                 "mean"
             ]
-    best = max(table, key=table.get)
+    best = max(table, key=lambda k: table[k])
     return {
         "scenario": scenario,
         "seed": seed,

@@ -56,13 +56,13 @@ def render_world(env: VecEnv, world: int = 0, size: int = 400, extent: float = 1
         col = LANDMARK_COLORS[l] if comm else LANDMARK_COLOR
         circle(pos[N + l], w.size[N + l], _rgb(col))
     for i in range(N):
-        if comm:
+        if isinstance(sc, Communication):
             partner = sc.partner[i]
             col = LANDMARK_COLORS[sc.goal[world, partner]]
         else:
             col = AGENT_COLOR
         circle(pos[i], w.size[i], _rgb(col))
-    img = img.resize((size, size), Image.LANCZOS)
+    img = img.resize((size, size), Image.Resampling.LANCZOS)
     d = ImageDraw.Draw(img)
     lines = [f"{env.name}  t={env.t}  phase={env.phase_index}"]
     if comm:

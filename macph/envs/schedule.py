@@ -195,6 +195,10 @@ class Schedule:
     """The phases, ``len(change_points) + 1`` of them."""
     seed: int = 0
     """Seed from which obstacle positions not given explicitly are drawn (once per phase)."""
+    _cp_array: np.ndarray = field(init=False, repr=False, compare=False)
+    """The change points as an int64 array (for searchsorted); derived in ``__post_init__``."""
+    _positions_cache: dict = field(init=False, repr=False, compare=False)
+    """Drawn obstacle positions per phase; derived lazily."""
 
     def __post_init__(self) -> None:
         cps = tuple(self.change_points)
