@@ -67,7 +67,7 @@ class TrainConfig:
     change_scale: float = 1.0
     """Factor applied to the paper's change points when change_points is None (quick looks)."""
     phases: tuple[dict[str, Any], ...] | None = None
-    """-ns only: the hidden world of each phase, len(change_points) + 1 mappings of Phase fields (n_obstacles, radius, positions, visible, contact_penalty, obstacles_push_all, damping, mass, accel, max_speed, landmark_range, landmark_offset, collision_penalty, disabled_agents; omitted fields keep the paper's world), e.g. [{}, {damping: 0.5}, {disabled_agents: [0]}]; recorded in full. None = the paper's phases (no obstacles, two hidden obstacles, none, ... alternating)."""
+    """-ns only: the hidden world of each phase, len(change_points) + 1 mappings of Phase fields (n_obstacles, radius, positions, visible, contact_penalty, obstacles_push_all, damping, mass (one or one per agent), accel, max_speed, landmark_range, landmark_offset, collision_penalty, disabled_agents; omitted fields keep the paper's world), e.g. [{}, {damping: 0.5}, {disabled_agents: [0]}]; recorded in full. None = the paper's phases (no obstacles, two hidden obstacles, none, ... alternating)."""
     learning_starts: int | None = None
     """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
     update_every: int = 100
@@ -223,6 +223,10 @@ class TrainConfig:
             if bad:
                 raise ConfigError(
                     f"phases[{k}].disabled_agents names agent(s) {bad}; {self.scenario} has {n} agents (0..{n - 1})"
+                )
+            if isinstance(ph.mass, tuple) and len(ph.mass) != n:
+                raise ConfigError(
+                    f"phases[{k}].mass gives {len(ph.mass)} per-agent values; {self.scenario} has {n} agents"
                 )
             if ph.collision_penalty != 1.0 and not collide:
                 raise ConfigError(

@@ -95,3 +95,13 @@ def test_external_phases_train_record_evaluate_render_and_resume(tmp_path, tiny,
     status, _ = run_training(resume=tmp_path / "part", progress=False)
     assert status == "done"
     np.testing.assert_array_equal(load_record(tmp_path / "part").returns, returns)
+
+
+def test_per_agent_masses_are_checked_against_the_agents_and_recorded() -> None:
+    from macph.training.config import ConfigError
+
+    over = {"change_points": [6], "episodes": 12}
+    with pytest.raises(ConfigError, match=r"phases\[1\]\.mass gives 2 per-agent values; navigation-ns has 3 agents"):
+        build_config("maddpg", "navigation-ns", overrides={**over, "phases": [{}, {"mass": [1, 2]}]})
+    cfg = build_config("maddpg", "navigation-ns", overrides={**over, "phases": [{}, {"mass": [1, 2, 4]}]})
+    assert cfg.phases[1]["mass"] == [1.0, 2.0, 4.0] and cfg.phases[0]["mass"] == 1.0
