@@ -47,8 +47,9 @@ def evaluation_point(trainer: Any, episode: int, bar: Any) -> None:
     cfg = trainer.cfg
     per_run = block_means(trainer.returns, episode, cfg.eval_every)
     greedy = trainer.greedy_returns(cfg.greedy_eval_episodes) if cfg.greedy_eval_episodes else None
-    trainer.logger.append(episode, per_run, greedy)
-    trainer.logger.tensorboard(episode, per_run, greedy, trainer.buffer.stats())
+    block = trainer.agent_returns[:, max(0, episode - cfg.eval_every) : episode]  # [R, eval_every, N]
+    trainer.logger.append(episode, per_run, greedy, block)
+    trainer.logger.tensorboard(episode, per_run, greedy, trainer.buffer.stats(), block)
     if bar is not None:
         with np.errstate(all="ignore"):
             shown = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan

@@ -2,7 +2,11 @@
 
 ``evals.csv`` has one row per evaluation point: ``episode, mean_return, original_view, run0..,
 greedy_mean, greedy_run0..`` (greedy cells empty when no greedy episodes were run). The original MADDPG
-code logged the sum over agents of the shared reward, N × our team return: ``original_view``.
+code logged the sum over agents of the shared reward, N × our team return: ``original_view``. When the
+agents form more than one team (names before the last ``_``, :mod:`macph.metrics.teams`; e.g. mpe2
+simple_tag's ``adversary`` and ``agent``), the row ends with ``team_<name>`` columns: the mean over runs
+of each team's return (the mean over its agents) in the same block; TensorBoard gets
+``train/return_team_<name>``. Runs of one team (every built-in scenario) have no such columns.
 """
 
 from __future__ import annotations
@@ -10,12 +14,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from macph.metrics.teams import teams
 from macph.rundir import EVALS, TENSORBOARD, atomic_write_bytes
 
 if TYPE_CHECKING:  # imported when the first TensorBoard point is written
@@ -27,8 +32,13 @@ __all__ = ["RunLogger"]
 class RunLogger:
     """The evaluation log and TensorBoard events of one run directory."""
 
-    def __init__(self, out: Path, runs: int, n_agents: int, eval_every: int, tensorboard: bool) -> None:
+    def __init__(
+        self, out: Path, runs: int, n_agents: int, eval_every: int, tensorboard: bool, agents: Sequence[str] = ()
+    ) -> None:
         self.out, self.runs, self.n_agents, self.every, self.tb = Path(out), runs, n_agents, eval_every, tensorboard
+        found = teams(agents) if agents else {}
+        self.teams: dict[str, list[int]] = found if len(found) > 1 else {}
+        """Team name -> agent indices, when the agents form more than one team (else empty: no team columns)."""
         self._writer: SummaryWriter | None = None
         """The TensorBoard writer, opened at the first point (``tensorboard`` on)."""
         self.pending: dict[str, list[np.ndarray]] = {}
@@ -48,26 +58,45 @@ class RunLogger:
             + [f"run{r}" for r in range(R)]
             + ["greedy_mean"]
             + [f"greedy_run{r}" for r in range(R)]
+            + [f"team_{name}" for name in self.teams]
         )
 
-    def row(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> list[Any]:
+    def team_means(self, agent_block: np.ndarray | None) -> dict[str, float]:
+        """Each team's return in a block ``agent_block [R, episodes, N]``: the mean over its agents, the block's
+        episodes and the runs still going (NaN rows skipped); empty for one team."""
+        if not self.teams or agent_block is None:
+            return {}
+        out = {}
+        for name, idx in self.teams.items():
+            part = np.asarray(agent_block[:, :, idx], dtype=np.float64)
+            with np.errstate(all="ignore"):
+                out[name] = float(np.nanmean(part)) if np.isfinite(part).any() else math.nan
+        return out
+
+    def row(
+        self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None, agent_block: np.ndarray | None = None
+    ) -> list[Any]:
         with np.errstate(all="ignore"):
             mean = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
         g = [""] * (self.runs + 1) if greedy is None else [float(greedy.mean()), *map(float, greedy)]
-        return [ep, mean, self.n_agents * mean, *map(float, per_run), *g]
+        t = self.team_means(agent_block)
+        return [ep, mean, self.n_agents * mean, *map(float, per_run), *g, *(t.get(n, "") for n in self.teams)]
 
-    def append(self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None) -> None:
+    def append(
+        self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None, agent_block: np.ndarray | None = None
+    ) -> None:
         path = self.out / EVALS
         new = not path.exists()
         with open(path, "a", newline="") as fh:
             w = csv.writer(fh)
             if new:
                 w.writerow(self.header())
-            w.writerow(self.row(ep, per_run, greedy))
+            w.writerow(self.row(ep, per_run, greedy, agent_block))
 
-    def rewrite(self, returns: np.ndarray, episodes_done: int) -> None:
-        """Rebuild evals.csv from ``returns [R, episodes]`` up to ``episodes_done`` (after a resume the rows
-        past the checkpoint are dropped; rows already logged, with their greedy returns, are kept)."""
+    def rewrite(self, returns: np.ndarray, episodes_done: int, agent_returns: np.ndarray | None = None) -> None:
+        """Rebuild evals.csv from ``returns [R, episodes]`` (and ``agent_returns [R, episodes, N]`` for the team
+        columns) up to ``episodes_done`` (after a resume the rows past the checkpoint are dropped; rows already
+        logged, with their greedy returns, are kept)."""
         path = self.out / EVALS
         old: dict[int, list[str]] = {}
         if path.exists():
@@ -82,8 +111,9 @@ class RunLogger:
             if ep in old:
                 w.writerow(old[ep])
             else:
+                block = None if agent_returns is None else agent_returns[:, ep - every : ep]
                 with np.errstate(all="ignore"):
-                    w.writerow(self.row(ep, returns[:, ep - every : ep].mean(axis=1), None))
+                    w.writerow(self.row(ep, returns[:, ep - every : ep].mean(axis=1), None, block))
         atomic_write_bytes(path, buf.getvalue().encode())
 
     # ------------------------------------------------------------------ TensorBoard
@@ -93,6 +123,7 @@ class RunLogger:
         per_run: np.ndarray,
         greedy: np.ndarray | None,
         buffer_stats: dict[str, float],
+        agent_block: np.ndarray | None = None,
     ) -> None:
         """Returns, greedy returns, the buffer's statistics and the means of the updates' statistics since
         the last point (APSN's σ per run and agent group at the latest update); then starts a new point."""
@@ -107,6 +138,8 @@ class RunLogger:
         w.add_scalar("train/return", float(np.nanmean(per_run)), ep)
         for r, v in enumerate(per_run):
             w.add_scalar(f"train/return_run{r}", float(v), ep)
+        for name, value in self.team_means(agent_block).items():
+            w.add_scalar(f"train/return_team_{name}", value, ep)
         if greedy is not None:
             w.add_scalar("eval/greedy_return", float(greedy.mean()), ep)
         for key, value in buffer_stats.items():

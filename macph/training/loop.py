@@ -173,7 +173,9 @@ class Trainer:
 
         self.failures = RunFailures(cfg.runs, self.dir, log_via_trainer)
         self._stop = False
-        self.logger = RunLogger(self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard)
+        self.logger = RunLogger(
+            self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard, agent_names_of(self)
+        )
         self.timer: dict[str, float] = dict.fromkeys(TIMED_PHASES, 0.0)
         self._environment = environment()  # lock digest and installed packages, once per process
         if resume:
@@ -211,7 +213,7 @@ class Trainer:
         if not got.buffers and self.state.steps > 0 and not self.readonly:
             self.log(missing_buffers_note(self.cfg))
         if not self.readonly:  # the evaluation log after the checkpoint is rebuilt from the restored returns
-            self.logger.rewrite(self.returns, self.state.episode)
+            self.logger.rewrite(self.returns, self.state.episode, self.agent_returns)
 
     def _request_stop(self) -> None:
         if self._stop:  # a second Ctrl-C stops at once

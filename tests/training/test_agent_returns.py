@@ -6,6 +6,7 @@ mixed case: two teams. A built-in scenario writes the file too, every agent hold
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -55,6 +56,15 @@ def test_a_mixed_env_records_per_agent_returns_and_reports_each_team(tmp_path, t
     np.testing.assert_array_equal(resumed.agent_returns, rec.agent_returns)
     np.testing.assert_array_equal(resumed.returns, rec.returns)
 
+    # evals.csv ends with one column per team: the mean over runs and the team's agents (1-episode blocks)
+    for run in ("straight", "part"):
+        with open(tmp_path / run / "evals.csv", newline="") as fh:
+            rows_ = list(csv.DictReader(fh))
+        assert list(rows_[0])[-2:] == ["team_adversary", "team_agent"] and len(rows_) == 40
+        for ep, row in enumerate(rows_):
+            assert float(row["team_adversary"]) == pytest.approx(float(rec.agent_returns[:, ep, :3].mean()), rel=1e-5)
+            assert float(row["team_agent"]) == pytest.approx(float(rec.agent_returns[:, ep, 3].mean()), rel=1e-5)
+
     summary = (rec.path / "summary.md").read_text()
     assert "Per team" in summary and "| adversary | adversary_0, adversary_1, adversary_2 |" in summary
     assert "| agent | agent_0 |" in summary
@@ -98,6 +108,7 @@ def test_a_built_in_scenario_gives_every_agent_the_team_return(tmp_path, tiny) -
     assert rec.agent_returns.shape == (2, 4, 3) and rec.agent_names == ("agent_0", "agent_1", "agent_2")
     np.testing.assert_allclose(rec.agent_returns, np.repeat(rec.returns[:, :, None], 3, axis=2), rtol=1e-5)
     assert "Per team" not in (out / "summary.md").read_text()  # one team: nothing new
+    assert "team_" not in (out / "evals.csv").read_text().splitlines()[0]
     assert team_rows(group_records([rec]), "navigation") == []
     assert "### Teams" not in render_markdown(group_records([rec]))
 
