@@ -123,6 +123,19 @@ def agent_names_of(trainer: Trainer) -> list[str]:
     return agent_names(trainer.spec.n_agents, getattr(trainer.env, "describe", lambda: None)())
 
 
+def _log_through(trainer: Trainer) -> Callable[[str], None]:
+    """``trainer.log`` through a weak reference: no reference cycle (the run directory's lock goes when the
+    trainer does), and a replaced ``trainer.log`` is the one called."""
+    me = weakref.ref(trainer)
+
+    def log(msg: str) -> None:
+        live = me()
+        assert live is not None  # RunFailures is used only through its live Trainer
+        live.log(msg)
+
+    return log
+
+
 class Trainer:
     """Trains ``cfg.runs`` runs of ``cfg.preset`` in lockstep (the paper's Algorithm 1 batched over runs) and
     keeps the run directory up to date through :class:`RunDirectory`, :class:`RunLogger` and :class:`RunFailures`."""
@@ -164,14 +177,7 @@ class Trainer:
         self.state = LoopState()
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
         self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
-        me = weakref.ref(self)  # no reference cycle: the lock goes when the trainer does; self.log may be replaced
-
-        def log_via_trainer(msg: str) -> None:
-            trainer = me()
-            assert trainer is not None  # self.failures is used only through its live Trainer
-            trainer.log(msg)
-
-        self.failures = RunFailures(cfg.runs, self.dir, log_via_trainer)
+        self.failures = RunFailures(cfg.runs, self.dir, _log_through(self))
         self._stop = False
         self.logger = RunLogger(
             self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard, agent_names_of(self)
