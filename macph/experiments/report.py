@@ -32,7 +32,7 @@ import math
 import os
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -621,6 +621,8 @@ class Figure4Data:
     means: tuple[float, ...]
     normalised: tuple[float, ...]
     """``(m − min)/(max − min)``; all 1.0 when every size gives the same mean."""
+    cis: tuple[Interval | None, ...] = ()
+    """Per size: 95 % CI of the mean over runs of the per-run final-window means (None for one run)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -632,6 +634,8 @@ class Figure5Data:
     sigma0: tuple[float, ...]
     sigma_des: tuple[float, ...]
     grid: np.ndarray
+    cis: dict[tuple[int, int], Interval | None] = field(default_factory=dict)
+    """Per cell ``(row, column)``: 95 % CI of the mean over runs (None for one run; absent = not run)."""
 
 
 def _figure_groups(groups: Sequence[Group], role: str, fixed: Sequence[str]) -> dict[tuple[str, str], list[Group]]:
@@ -655,6 +659,13 @@ def _final_or_none(g: Group) -> float | None:
     return final_mean(curve, m) if curve.shape[1] >= m else None
 
 
+def _final_ci(g: Group) -> Interval | None:
+    """95 % CI of a figure group's final-window mean over its runs (the window of :func:`_final_or_none`)."""
+    curve = eval_points(g.returns, g.eval_every)
+    m = _figure_window(g)
+    return _ci(curve[:, -m:].mean(axis=1)) if curve.shape[1] >= m else None
+
+
 def normalise(values: Sequence[float]) -> tuple[float, ...]:
     """Min-max normalisation to [0, 1] (Figure 4); a constant sequence maps to all 1.0."""
     v = np.asarray(values, dtype=np.float64)
@@ -666,16 +677,17 @@ def figure4_data(groups: Sequence[Group]) -> dict[str, Figure4Data]:
     """Figure 4 per scenario (first preset with ≥ 2 distinct |T| values, normally MACPH)."""
     out: dict[str, Figure4Data] = {}
     for (scenario, preset), gs in _figure_groups(groups, "figure4", (SIGMA0_KEY, SIGMA_DES_KEY)).items():
-        by_size: dict[int, float] = {}
+        by_size: dict[int, tuple[float, Interval | None]] = {}
         for g in gs:
             size, val = g.sweep_value(RECENT_KEY), _final_or_none(g)
             if size is not None and val is not None:
-                by_size.setdefault(int(size), val)
+                by_size.setdefault(int(size), (val, _final_ci(g)))
         if len(by_size) < 2 or scenario in out:
             continue
         sizes = tuple(sorted(by_size))
-        means = tuple(by_size[s] for s in sizes)
-        out[scenario] = Figure4Data(scenario, preset, sizes, means, normalise(means))
+        means = tuple(by_size[s][0] for s in sizes)
+        cis = tuple(by_size[s][1] for s in sizes)
+        out[scenario] = Figure4Data(scenario, preset, sizes, means, normalise(means), cis)
     return out
 
 
@@ -683,19 +695,21 @@ def figure5_data(groups: Sequence[Group]) -> dict[str, Figure5Data]:
     """Figure 5 per scenario (first preset with ≥ 2 distinct (σ_0, σ_des) cells, normally MACPH)."""
     out: dict[str, Figure5Data] = {}
     for (scenario, preset), gs in _figure_groups(groups, "figure5", (RECENT_KEY,)).items():
-        cells: dict[tuple[float, float], float] = {}
+        cells: dict[tuple[float, float], tuple[float, Interval | None]] = {}
         for g in gs:
             s0, sd, val = g.sweep_value(SIGMA0_KEY), g.sweep_value(SIGMA_DES_KEY), _final_or_none(g)
             if s0 is not None and sd is not None and val is not None:
-                cells.setdefault((float(s0), float(sd)), val)
+                cells.setdefault((float(s0), float(sd)), (val, _final_ci(g)))
         if len(cells) < 2 or scenario in out:
             continue
         s0s = tuple(sorted({k[0] for k in cells}))
         sds = tuple(sorted({k[1] for k in cells}))
         grid = np.full((len(s0s), len(sds)), np.nan)
-        for (a, b), v in cells.items():
+        cis: dict[tuple[int, int], Interval | None] = {}
+        for (a, b), (v, ci) in cells.items():
             grid[s0s.index(a), sds.index(b)] = v
-        out[scenario] = Figure5Data(scenario, preset, s0s, sds, grid)
+            cis[s0s.index(a), sds.index(b)] = ci
+        out[scenario] = Figure5Data(scenario, preset, s0s, sds, grid, cis)
     return out
 
 
@@ -953,14 +967,24 @@ def _figure4_section(data: dict[str, Figure4Data], image: str | None) -> list[st
     for sc, d in data.items():
         quoted = paper.FIGURE4_NORMALISED.get(paper.base_scenario(sc), {})
         lines += [f"**{sc}** ({d.preset.upper()})", ""]
+        cis = d.cis or (None,) * len(d.sizes)
         lines += _table(
-            ["|T|", "Final Reward", "Normalised", "Normalised (paper)"],
-            [[str(s), _f(m), _f(n), _f(quoted.get(s))] for s, m, n in zip(d.sizes, d.means, d.normalised)],
+            ["|T|", "Final Reward", "Normalised", "Normalised (paper)", "95% CI"],
+            [
+                [str(s), _f(m), _f(n), _f(quoted.get(s)), _iv(ci)]
+                for s, m, n, ci in zip(d.sizes, d.means, d.normalised, cis)
+            ],
         )
         lines.append("")
     if image:
         lines += [f"![Figure 4]({image})", ""]
     return lines
+
+
+def _cell(v: float, ci: Interval | None) -> str:
+    if np.isnan(v):
+        return "-"
+    return f"{v:.2f}" if ci is None else f"{v:.2f} [{ci.low:.2f}, {ci.high:.2f}]"
 
 
 def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[str]:
@@ -969,8 +993,12 @@ def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[st
         lines += [f"**{sc}** ({d.preset.upper()}), rows σ_0, columns σ_des", ""]
         lines += _table(
             ["σ_0 \\ σ_des", *[f"{v:g}" for v in d.sigma_des]],
-            [[f"{a:g}", *[_f(None if np.isnan(v) else float(v)) for v in d.grid[i]]] for i, a in enumerate(d.sigma0)],
+            [
+                [f"{a:g}", *[_cell(v, d.cis.get((i, j))) for j, v in enumerate(d.grid[i])]]
+                for i, a in enumerate(d.sigma0)
+            ],
         )
+        lines += ["", "Cells: final-window mean (M = 10) [95% CI of the mean over runs]."]
         q = paper.FIGURE5_QUOTES.get(paper.base_scenario(sc))
         if q:
             b, w = q["best"], q["worst"]

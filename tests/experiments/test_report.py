@@ -277,6 +277,11 @@ def test_rows_hand_computed(tmp_path: Path) -> None:
     assert f5.sigma0 == (0.2, 0.3) and f5.sigma_des == (0.05, 0.1)
     assert f5.grid[0, 1] == pytest.approx(-56.0) and f5.grid[1, 0] == pytest.approx(-80.0)
     assert np.isnan(f5.grid[0, 0])
+    # CIs of the mean over the two runs (+-1 around the run average): [mean - 1, mean + 1]
+    assert (f4.cis[1].low, f4.cis[1].high) == pytest.approx((f4.means[1] - 1, f4.means[1] + 1))
+    assert (
+        (0, 0) not in f5.cis and f5.cis[0, 1].low == pytest.approx(-57.0) and f5.cis[0, 1].high == pytest.approx(-55.0)
+    )
 
 
 def test_write_report(tmp_path: Path) -> None:
@@ -338,6 +343,8 @@ def test_write_report_target_and_window_override(tmp_path: Path) -> None:
     md = files[0].read_text(encoding="utf-8")
     assert md.startswith("# Figure 4 only")
     assert "Table 3" not in md and "| 128 | -45.00 | 1.00 | 1.00 |" in md
+    # two runs at -44 and -46: the bootstrap CI of their mean spans both
+    assert "| 128 | -45.00 | 1.00 | 1.00 | [-46.00, -44.00] |" in md
     assert [f.name for f in files[1:]] == ["figure4.png"]
 
 
