@@ -267,6 +267,13 @@ def compare(
         text = format_comparison(str(run_a), str(run_b), compare_scores(a, b, reps))
     except _user_errors() as exc:
         _fail(exc)
+    for path, rec in ((run_a, rec_a), (run_b, rec_b)):
+        if rec.resumed_without_buffers:
+            typer.echo(
+                f"note: {path} was resumed from a checkpoint without its replay buffers: not an uninterrupted "
+                "training, so not comparable with one as the same configuration",
+                err=True,
+            )
     typer.echo(text)
 
 
@@ -322,6 +329,12 @@ def reproduce(
         "",
         help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call.",
     ),
+    save_buffers: bool = typer.Option(
+        False,
+        "--save-buffers",
+        help="Checkpoints hold the replay buffers (GBs per job), so an interrupted job resumes exactly; "
+        "without them an interrupted job starts again.",
+    ),
 ) -> None:
     try:
         from macph.experiments.runner import reproduce as run_reproduce
@@ -339,6 +352,7 @@ def reproduce(
             progress=progress,
             only=wanted,
             ray_address=ray_address,
+            save_buffers=save_buffers,
         )
     except _user_errors() as exc:
         _fail(exc)

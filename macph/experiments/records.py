@@ -180,6 +180,32 @@ class RunRecord:
         seeds = self.config.get("seeds") or self.meta.get("seeds") or ()
         return tuple(int(s) for s in seeds)
 
+    @property
+    def resumed_without_buffers(self) -> bool:
+        """The run was resumed from a checkpoint that held no replay buffers, so it is not an uninterrupted
+        training: ``meta.json``'s ``inexact_resumes``, or, for records written before that field, fewer updates
+        than the run's steps give (each such resume pauses learning until ``learning_starts`` new transitions)."""
+        if "inexact_resumes" in self.meta:
+            return bool(self.meta["inexact_resumes"])
+        steps, updates = self.meta.get("steps"), self.meta.get("updates")
+        every = self.config.get("update_every")
+        starts = self.config.get("learning_starts") or int(self.get("learner.batch_size", 0)) * int(
+            self.config.get("episode_length", 25)
+        )
+        if (
+            steps is None
+            or updates is None
+            or not every
+            or not starts
+            or self.config.get("save_buffers")
+            or int(self.config.get("updates_per_round", 1)) != 1
+        ):
+            return False
+        every, starts = int(every), int(starts)
+        # updates at steps every, 2 every, ... once at least `starts` transitions per run are stored
+        expected = int(steps) // every - (starts - 1) // every
+        return int(updates) < expected
+
     def get(self, dotted_key: str, default: Any = None) -> Any:
         """Nested config lookup, e.g. ``record.get("learner.replay.recent")``."""
         node: Any = self.config

@@ -133,6 +133,8 @@ def record_readings(rec: RunRecord) -> tuple[tuple[str, Any], ...]:
         value = rec.get(key, legacy)
         if active[when] and value != design:
             out.append((key.removeprefix("learner."), value))
+    if rec.resumed_without_buffers:  # not an uninterrupted training: never stacked with one, no paper number
+        out.append(("resumed without buffers", True))
     return tuple(out)
 
 

@@ -139,11 +139,12 @@ def _run_dir(root: Path, scenario: str, job: str) -> Path:
 
 
 def _load(path: Path) -> RunRecord | None:
+    """A finished, uninterrupted run (one resumed without its replay buffers is not the protocol's), else None."""
     try:
         rec = load_record(path)
     except ValueError:
         return None
-    return rec if rec.episodes_done >= int(rec.config["episodes"]) else None
+    return rec if rec.episodes_done >= int(rec.config["episodes"]) and not rec.resumed_without_buffers else None
 
 
 def _bootstrap_diff(

@@ -7,6 +7,7 @@ process pool (``jobs > 1``); on a cluster the same job function is dispatched as
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -68,11 +69,21 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
     return over
 
 
-def job_specs(protocol: Protocol, out: Path, scale: float, runs: int, progress: bool) -> list[JobSpec]:
-    """Resolve every job of ``protocol`` under ``out/<protocol>/``."""
+def job_specs(
+    protocol: Protocol, out: Path, scale: float, runs: int, progress: bool, save_buffers: bool = False
+) -> list[JobSpec]:
+    """Resolve every job of ``protocol`` under ``out/<protocol>/`` (``save_buffers``: checkpoints hold the
+    replay buffers, so an interrupted job resumes exactly; without, it starts again, :func:`run_job`)."""
     base = Path(out) / protocol.name
+    extra = {"save_buffers": True} if save_buffers else {}
     return [
-        JobSpec(str(base / job.name), job.preset, job.scenario, scaled_overrides(job, protocol, scale, runs), progress)
+        JobSpec(
+            str(base / job.name),
+            job.preset,
+            job.scenario,
+            {**scaled_overrides(job, protocol, scale, runs), **extra},
+            progress,
+        )
         for job in protocol.jobs
     ]
 
@@ -105,6 +116,15 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
             )
     if status == "done":
         return str(run_dir), "skipped"
+    if status == "partial" and not saved.save_buffers:
+        # its checkpoints hold no replay buffers: a resume would start them empty, which is not the protocol's
+        # uninterrupted training (it changes results), so the job starts again
+        print(
+            f"note: {run_dir} was interrupted and its checkpoints hold no replay buffers: starting it again from "
+            f"episode 0 (reproduce --save-buffers makes interrupted jobs resume exactly)",
+            file=sys.stderr,
+        )
+        status = "new"
     if status == "partial":
         st, _ = run_training(resume=run_dir, progress=spec.progress)
     else:
@@ -166,6 +186,7 @@ def reproduce(
     progress: bool = True,
     only: Iterable[str] | None = None,
     ray_address: str | None = None,
+    save_buffers: bool = False,
 ) -> list[Path]:
     """Run a paper target (or ``all``) and write its report; returns the report files.
 
@@ -192,7 +213,7 @@ def reproduce(
     files: list[Path] = []
     for name in names:
         protocol = PROTOCOLS[name]
-        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray)
+        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray, save_buffers)
         if wanted:  # job_specs keeps the protocol's job order
             specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:

@@ -94,7 +94,7 @@ def _finished(path: Path) -> RunRecord | None:
         rec = load_record(path)
     except ValueError:
         return None
-    return rec if rec.episodes_done >= int(rec.config["episodes"]) else None
+    return rec if rec.episodes_done >= int(rec.config["episodes"]) and not rec.resumed_without_buffers else None
 
 
 def load_grid(root: str | Path, target: str, scenario: str) -> Grid:

@@ -218,6 +218,7 @@ class Trainer:
         self.failures.failed, self.logger.pending = got.failed, got.pending
         if not got.buffers and self.state.steps > 0 and not self.readonly:
             self.log(missing_buffers_note(self.cfg))
+            self.state.inexact_resumes.append(self.state.episode)
         if not self.readonly:  # the evaluation log after the checkpoint is rebuilt from the restored returns
             self.logger.rewrite(self.returns, self.state.episode, self.agent_returns)
 

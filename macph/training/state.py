@@ -8,7 +8,7 @@ import pickle
 import signal
 import sys
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,6 +30,9 @@ class LoopState:
     """Env steps completed per run."""
     updates: int = 0
     """Updates done (each trains every agent of every run once)."""
+    inexact_resumes: list[int] = field(default_factory=list)
+    """Episodes at which the training resumed from a checkpoint without replay buffers (``save_buffers``
+    off): the buffers restarted empty, so the run differs from an uninterrupted one (``meta.json`` shows it)."""
 
     def where(self) -> str:
         """The moment, for messages: ``step S (episode E, update U)``."""
@@ -93,8 +96,9 @@ def missing_buffers_note(cfg: Any) -> str:
     starts = cfg.learning_start_transitions
     return (
         f"note: the checkpoint holds no replay buffers (save_buffers=false): learning pauses until "
-        f"{starts:,} new transitions per run ({-(-starts // cfg.episode_length):,} episodes) are stored; "
-        f"--set save_buffers=true makes resume exact"
+        f"{starts:,} new transitions per run ({-(-starts // cfg.episode_length):,} episodes) are stored, and the "
+        f"run is no longer the uninterrupted training (meta.json lists it under inexact_resumes; reports and "
+        f"claims leave it out); --set save_buffers=true makes resume exact"
     )
 
 
