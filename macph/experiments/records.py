@@ -66,6 +66,7 @@ import numpy as np
 import yaml
 
 __all__ = [
+    "load_finished",
     "CONFIG_FILE",
     "RETURNS_FILE",
     "AGENT_RETURNS_FILE",
@@ -405,6 +406,16 @@ def _load_agent_returns(path: Path, returns: np.ndarray) -> np.ndarray | None:
     agent = np.ascontiguousarray(_check_agent_returns(agent, returns, path))
     agent.setflags(write=False)
     return agent
+
+
+def load_finished(run_dir: str | os.PathLike[str]) -> RunRecord | None:
+    """The record of a finished, uninterrupted run (one resumed without its replay buffers is not the
+    protocol's training), else None (also for a directory that holds no readable record)."""
+    try:
+        rec = load_record(run_dir)
+    except ValueError:
+        return None
+    return rec if rec.complete and not rec.resumed_without_buffers else None
 
 
 def find_records(root: str | os.PathLike[str]) -> list[Path]:

@@ -38,8 +38,8 @@ import numpy as np
 
 from macph.experiments import paper
 from macph.experiments.compare import record_scores
-from macph.experiments.protocols import ALTERNATIVE_READINGS
-from macph.experiments.records import RunRecord, load_record
+from macph.experiments.protocols import ALTERNATIVE_READINGS, PRECISION_PRESETS
+from macph.experiments.records import RunRecord, load_finished
 from macph.experiments.sensitivity import PAPER_POINTS, Grid, assess_point, assess_range, load_grid
 from macph.metrics import (
     converged_episode,
@@ -136,15 +136,6 @@ def _paper_value(scenario: str, preset: str, kind: str) -> list[float | None]:
 
 def _run_dir(root: Path, scenario: str, job: str) -> Path:
     return root / _PROTOCOL[scenario][0] / f"{scenario}-{job}"
-
-
-def _load(path: Path) -> RunRecord | None:
-    """A finished, uninterrupted run (one resumed without its replay buffers is not the protocol's), else None."""
-    try:
-        rec = load_record(path)
-    except ValueError:
-        return None
-    return rec if rec.episodes_done >= int(rec.config["episodes"]) and not rec.resumed_without_buffers else None
 
 
 def _bootstrap_diff(
@@ -282,7 +273,7 @@ def _claims_table(root: Path) -> list[str]:
     for claim in CLAIMS:
         da, db = _run_dir(root, claim.scenario, claim.a), _run_dir(root, claim.scenario, claim.b)
         pa, pb = _paper_value(claim.scenario, claim.a, claim.kind), _paper_value(claim.scenario, claim.b, claim.kind)
-        ra, rb = _load(da), _load(db)
+        ra, rb = load_finished(da), load_finished(db)
         cmd = f"`macph compare {da} {db}`" if claim.kind == "mean" else f"`macph claims {root}`"
         if ra is None or rb is None:
             target = _PROTOCOL[claim.scenario][0]
@@ -309,7 +300,7 @@ def _readings_table(root: Path, v1_root: Path | None) -> list[str]:
     ]
     for scenario in ("navigation", "communication"):
         base = _run_dir(root, scenario, "maddpg")
-        rb = _load(base)
+        rb = load_finished(base)
         table = _PROTOCOL[scenario][0]
         configs: list[tuple[str, Path, str]] = [
             (
@@ -337,7 +328,7 @@ def _readings_table(root: Path, v1_root: Path | None) -> list[str]:
                 )
             )
         for label, path, make in configs:
-            ra = _load(path)
+            ra = load_finished(path)
             if ra is None or rb is None:
                 lines.append(f"| {scenario} | {label} | - | - | - | - | not run yet | `{make}` |")
                 continue
@@ -355,8 +346,6 @@ EQUIVALENCE_MARGIN = 2.0
 
 
 def _precision_table(root: Path) -> list[str]:
-    from macph.experiments.protocols import PRECISION_PRESETS
-
     lines = [
         "| preset | bf16 [95% CI] | fp32 [95% CI] | bf16 − fp32 [95% CI] | Welch p | equivalent (CI within "
         f"±{EQUIVALENCE_MARGIN:g}, holds 0) | command |",
@@ -365,7 +354,7 @@ def _precision_table(root: Path) -> list[str]:
     for preset in PRECISION_PRESETS:
         job = f"navigation-{preset}-bf16"
         path, base = root / "precision-navigation" / job, _run_dir(root, "navigation", preset)
-        ra, rb = _load(path), _load(base)
+        ra, rb = load_finished(path), load_finished(base)
         if ra is None or rb is None:
             make = f"macph reproduce precision-navigation --only {job} --out {root}"
             lines.append(f"| {preset.upper()} | - | - | - | - | not run yet | `{make}` |")

@@ -29,7 +29,7 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments.compare import record_scores
 from macph.experiments.protocols import PROTOCOLS
-from macph.experiments.records import RunRecord, load_record, split_per_run
+from macph.experiments.records import load_finished, split_per_run
 from macph.metrics.intervals import Comparison, Interval, compare, verdict
 
 __all__ = [
@@ -89,14 +89,6 @@ class Grid:
         return sorted(self.points, key=lambda p: -p.mean)
 
 
-def _finished(path: Path) -> RunRecord | None:
-    try:
-        rec = load_record(path)
-    except ValueError:
-        return None
-    return rec if rec.episodes_done >= int(rec.config["episodes"]) and not rec.resumed_without_buffers else None
-
-
 def load_grid(root: str | Path, target: str, scenario: str) -> Grid:
     """The points of ``target``'s grid (``fig4`` / ``fig5``) for ``scenario`` under ``root/target``."""
     if target not in FIGURE_KEYS:
@@ -107,7 +99,7 @@ def load_grid(root: str | Path, target: str, scenario: str) -> Grid:
     for job in PROTOCOLS[target].jobs:
         if job.scenario != scenario:
             continue
-        rec = _finished(Path(root) / target / job.name)
+        rec = load_finished(Path(root) / target / job.name)
         if rec is None:
             missing.append(job.name)
             continue

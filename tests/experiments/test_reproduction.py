@@ -81,7 +81,8 @@ def _learner_of(job: str) -> dict:
 
 
 def test_nonstationary_rate_and_stabilisation_claims_hand_computed(tmp_path: Path) -> None:
-    from macph.experiments.reproduction import CLAIMS, _assess, _load, _run_dir
+    from macph.experiments.records import load_finished as _load
+    from macph.experiments.reproduction import CLAIMS, _assess, _run_dir
 
     root = tmp_path / "scale1"
     flat = np.full
