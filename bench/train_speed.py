@@ -21,7 +21,9 @@ per configuration):
 ``--compare`` (default on) also trains the same 5 seeds one after another (5 × R = 1) and prints
 the ratio sequential / lockstep, measured in the same invocation. ``--benchmarl`` times the
 configuration matching BenchMARL's MADDPG defaults (see docs/speed.md) and reports seconds per
-100,000 frames beside BenchMARL's measured 171 s.
+100,000 frames beside BenchMARL's: ``--benchmarl-ref`` takes BenchMARL's own time measured in the same
+sitting (a number of seconds per 100k frames, or the ``--json`` file of ``bench/benchmarl_reference.py``);
+without it, the 171 s measured when this benchmark was written.
 
 Timings are wall clock on a machine shared with other processes: every configuration is run
 ``--repeat`` times and min and median are printed; compare ratios measured in the same invocation.
@@ -258,6 +260,12 @@ def main() -> None:
     ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
     ap.add_argument("--only-benchmarl", action="store_true")
     ap.add_argument("--benchmarl-iterations", type=int, default=2, help="timed BenchMARL iterations (6000 frames each)")
+    ap.add_argument(
+        "--benchmarl-ref",
+        default=str(BENCHMARL_REF_S),
+        help="BenchMARL's s per 100k frames measured beside this run: a number, or the --json file of "
+        "bench/benchmarl_reference.py (its median)",
+    )
     ap.add_argument("--quick", action="store_true", help="fill 200, timed 200, MACPH only")
     ap.add_argument(
         "--prefill",
@@ -460,8 +468,18 @@ BENCHMARL_VARIANTS = (
 )
 
 
+def benchmarl_ref(value: str) -> float:
+    """BenchMARL's seconds per 100k frames: a number, or the --json file of bench/benchmarl_reference.py."""
+    try:
+        return float(value)
+    except ValueError:
+        with open(value) as f:
+            return float(json.load(f)["s_per_100k_frames_median"])
+
+
 def print_benchmarl(args, results) -> None:
     frames = 100_000
+    ref = benchmarl_ref(args.benchmarl_ref)
     rows, results["benchmarl"] = [], {}
     for label, shared in BENCHMARL_VARIANTS:
         reps = []
@@ -484,22 +502,22 @@ def print_benchmarl(args, results) -> None:
         coll = frames / r["envs_per_run"] * r["collect_s_per_step"]
         rows.append(
             f"| {label} | {med:.1f}, {mn:.1f} | {statistics.median(x['update_ms'] for x in reps):.2f} "
-            f"| {coll:.1f} | {BENCHMARL_REF_S / med:.2f}× less |"
+            f"| {coll:.1f} | {ref / med:.2f}× less |"
         )
         if shared:
-            verdict = "meets" if BENCHMARL_REF_S / med >= 3 else "misses"
+            verdict = "meets" if ref / med >= 3 else "misses"
     print(
         "\n## BenchMARL MADDPG-shaped work (10 envs, 100-step episodes, 6000 frames/iteration, 1000 steps "
         "of batch 128, 256x256 tanh, |D| 1e6)\n"
     )
     print(f"threads {args.threads}, update threads {args.update_threads or args.threads}\n")
     print(
-        "| macph maddpg | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL 171 s |"
+        f"| macph maddpg | s per 100k frames (med, min) | update ms | collection s per 100k frames | vs BenchMARL {ref:.0f} s |"
     )
     print("|---|---|---|---|---|")
     for row in rows:
         print(row)
-    print(f"Target >= 3× less than {BENCHMARL_REF_S:.0f} s on the same (shared-parameter) work: {verdict}")
+    print(f"Target >= 3× less than BenchMARL's {ref:.0f} s on the same (shared-parameter) work: {verdict}")
 
 
 if __name__ == "__main__":

@@ -970,13 +970,20 @@ def _figure4_section(data: dict[str, Figure4Data], image: str | None) -> list[st
         quoted = paper.FIGURE4_NORMALISED.get(paper.base_scenario(sc), {})
         lines += [f"**{sc}** ({d.preset.upper()})", ""]
         cis = d.cis or (None,) * len(d.sizes)
+        refs = _references(sc, 0)
         lines += _table(
-            ["|T|", "Final Reward", "Normalised", "Normalised (paper)", "95% CI"],
+            ["|T|", "Final Reward", "95% CI", "Normalised", "Normalised (paper)", "Normalised (references)"],
             [
-                [str(s), _f(m), _f(n), _f(quoted.get(s)), _iv(ci)]
+                [str(s), _f(m), _iv(ci), _f(n), _f(quoted.get(s)), _normalised(m, refs)]
                 for s, m, n, ci in zip(d.sizes, d.means, d.normalised, cis)
             ],
         )
+        lines += [
+            "",
+            "Normalised: min-max over the grid's points, as the paper's Figure 4 (0 = worst size, 1 = best). "
+            "Normalised (references): (reward − random) / (scripted − random).",
+        ]
+        lines += _reference_lines(sc, [0])
         lines.append("")
     if image:
         lines += [f"![Figure 4]({image})", ""]
@@ -1009,6 +1016,7 @@ def _figure5_section(data: dict[str, Figure5Data], image: str | None) -> list[st
                 f"Paper: best {b.value:.2f} at σ_0 {b.sigma0:g} / σ_des {b.sigma_des:g}; "
                 f"worst {w.value:.2f} at σ_0 {w.sigma0:g} / σ_des {w.sigma_des:g}.",
             ]
+        lines += _reference_lines(sc, [0])
         lines.append("")
     if image:
         lines += [f"![Figure 5]({image})", ""]

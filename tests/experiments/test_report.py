@@ -315,7 +315,8 @@ def test_write_report(tmp_path: Path) -> None:
     assert "| MACPH | 40 | stage 1 | -50.00 | not recovered | not recovered |" in md
     assert "| MACPH | 80 | stage 1 | -50.00 | 12 | 12 |" in md
     # figures' data beside the paper's quotes
-    assert "| 256 | -50.00 | 0.67 | 0.65 |" in md
+    # Figure 4 row: min-max 0.67, the paper's 0.65, and by the references (-50 + 148.72) / 113.81 = 0.87
+    assert "| 0.67 | 0.65 | 0.87 |" in md and md.count("Reference policies") >= 4  # tables 2, 4, figures 4, 5
     assert "best -56.40 at σ_0 0.2 / σ_des 0.1" in md
     assert "![Figure 4](figure4.png)" in md
 
@@ -342,9 +343,10 @@ def test_write_report_target_and_window_override(tmp_path: Path) -> None:
     files = write_report(dirs, tmp_path / "out", window=5, title="Figure 4 only", target="fig4")
     md = files[0].read_text(encoding="utf-8")
     assert md.startswith("# Figure 4 only")
-    assert "Table 3" not in md and "| 128 | -45.00 | 1.00 | 1.00 |" in md
-    # two runs at -44 and -46: the bootstrap CI of their mean spans both
-    assert "| 128 | -45.00 | 1.00 | 1.00 | [-46.00, -44.00] |" in md
+    # two runs at -44 and -46: the bootstrap CI of their mean spans both; by the communication references
+    # (-45 + 72.17) / (72.17 - 12.74) = 0.46
+    assert "Table 3" not in md and "| 128 | -45.00 | [-46.00, -44.00] | 1.00 | 1.00 | 0.46 |" in md
+    assert "scripted (reference)" in md
     assert [f.name for f in files[1:]] == ["figure4.png"]
 
 
