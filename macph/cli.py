@@ -290,14 +290,25 @@ def claims(
     out: Path = typer.Option(
         Path("REPRODUCTION.md"), help="File to (re)write; its text above the generated marker is kept."
     ),
+    more_runs: list[Path] = typer.Option(
+        [],
+        "--more-runs",
+        help="A folder of the same protocols trained with another base seed (`macph reproduce --seed`); "
+        "its runs are pooled with RESULTS' in a section of their own. Repeatable.",
+    ),
 ) -> None:
     try:
         from macph.experiments.reproduction import write_reproduction
 
         if not results.is_dir():
             raise ValueError(f"{results} is not a folder of protocol runs")
+        for m in more_runs:
+            if not m.is_dir():
+                raise ValueError(f"--more-runs {m}: not a folder")
+            if m.resolve() == results.resolve():
+                raise ValueError(f"--more-runs {m} is RESULTS itself: its runs would be counted twice")
         v1 = first_readings if first_readings is not None and first_readings.is_dir() else None
-        path = write_reproduction(out, results, v1)
+        path = write_reproduction(out, results, v1, more_runs)
     except _user_errors() as exc:
         _fail(exc)
     typer.echo(str(path))
@@ -335,6 +346,11 @@ def reproduce(
         help="Checkpoints hold the replay buffers (GBs per job), so an interrupted job resumes exactly; "
         "without them an interrupted job starts again.",
     ),
+    seed: int = typer.Option(
+        0,
+        help="Base seed of every job. More runs of a protocol: another --out with another seed "
+        "(e.g. --out results/scale1-seed1000 --seed 1000), pooled by `macph claims --more-runs`.",
+    ),
 ) -> None:
     try:
         from macph.experiments.runner import reproduce as run_reproduce
@@ -353,6 +369,7 @@ def reproduce(
             only=wanted,
             ray_address=ray_address,
             save_buffers=save_buffers,
+            seed=seed,
         )
     except _user_errors() as exc:
         _fail(exc)

@@ -56,7 +56,7 @@ import dataclasses
 import io
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -67,6 +67,7 @@ import yaml
 
 __all__ = [
     "load_finished",
+    "merge_runs",
     "CONFIG_FILE",
     "RETURNS_FILE",
     "AGENT_RETURNS_FILE",
@@ -416,6 +417,71 @@ def load_finished(run_dir: str | os.PathLike[str]) -> RunRecord | None:
     except ValueError:
         return None
     return rec if rec.complete and not rec.resumed_without_buffers else None
+
+
+_RUN_KEYS = ("seed", "runs", "seeds", "run_indices", "save_buffers")
+"""Config keys allowed to differ between records that :func:`merge_runs` pools: the seeds and the run
+count, and whether checkpoints held buffers (which changes no result)."""
+
+
+def _base_seed(rec: RunRecord) -> int:
+    return int(rec.meta.get("base_seed", rec.config.get("seed", 0)))
+
+
+def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
+    """Several finished records of one configuration trained with different base seeds, as one record.
+
+    ``returns`` (and ``agent_returns`` where every record has them) are the records' rows one after
+    another; ``runs`` is their total, ``merged_from`` lists the directories, and the result's path and
+    meta are the first record's. Its statistics are those of independent runs only because the base
+    seeds differ: every run's streams derive from ``(base_seed, run index)``
+    (:data:`macph.training.run_dir.SEED_DERIVATION`), so two jobs with the same base seed would hold the
+    same runs twice.
+
+    Raises:
+        ValueError: no records; a record unfinished or resumed without its buffers; configs that differ
+            in anything but the seed and the run count (:data:`_RUN_KEYS`); two records with one base seed.
+    """
+    recs = list(records)
+    if not recs:
+        raise ValueError("merge_runs needs at least one record")
+    if len(recs) == 1:
+        return recs[0]
+    for r in recs:
+        if not r.complete or r.resumed_without_buffers:
+            why = "unfinished" if not r.complete else "resumed without its replay buffers"
+            raise ValueError(f"{r.path}: {why}; only finished, uninterrupted runs are pooled")
+
+    def identity(r: RunRecord) -> dict:
+        return {k: v for k, v in r.config.items() if k not in _RUN_KEYS}
+
+    first = identity(recs[0])
+    for r in recs[1:]:
+        other = identity(r)
+        diff = sorted(k for k in set(first) | set(other) if first.get(k) != other.get(k))
+        if diff:
+            raise ValueError(
+                f"{r.path} and {recs[0].path} differ in {', '.join(diff)}: not the same configuration, not pooled"
+            )
+    seeds = [_base_seed(r) for r in recs]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(
+            f"records {', '.join(str(r.path) for r in recs)} share a base seed ({seeds}): their runs would be "
+            "counted twice; train the extra runs with another --seed"
+        )
+    returns = np.concatenate([r.returns for r in recs], axis=0)
+    returns.setflags(write=False)
+    agent = None
+    if all(r.agent_returns is not None for r in recs):
+        agent = np.concatenate([r.agent_returns for r in recs], axis=0)  # type: ignore[misc]
+        agent.setflags(write=False)
+    cfg = _deep_copy(recs[0].config)
+    cfg["runs"] = int(returns.shape[0])
+    cfg["merged_from"] = [str(r.path) for r in recs]
+    cfg["merged_seeds"] = seeds
+    cfg.pop("run_indices", None)
+    cfg.pop("seeds", None)
+    return RunRecord(recs[0].path, MappingProxyType(cfg), returns, recs[0].meta, agent)
 
 
 def find_records(root: str | os.PathLike[str]) -> list[Path]:

@@ -70,10 +70,18 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
 
 
 def job_specs(
-    protocol: Protocol, out: Path, scale: float, runs: int, progress: bool, save_buffers: bool = False
+    protocol: Protocol,
+    out: Path,
+    scale: float,
+    runs: int,
+    progress: bool,
+    save_buffers: bool = False,
+    seed: int = 0,
 ) -> list[JobSpec]:
     """Resolve every job of ``protocol`` under ``out/<protocol>/`` (``save_buffers``: checkpoints hold the
-    replay buffers, so an interrupted job resumes exactly; without, it starts again, :func:`run_job`)."""
+    replay buffers, so an interrupted job resumes exactly; without, it starts again, :func:`run_job`;
+    ``seed``: the base seed of every job, so a second ``out`` folder with another seed holds runs
+    independent of the first, :func:`macph.experiments.records.merge_runs`)."""
     base = Path(out) / protocol.name
     extra = {"save_buffers": True} if save_buffers else {}
     return [
@@ -81,7 +89,7 @@ def job_specs(
             str(base / job.name),
             job.preset,
             job.scenario,
-            {**scaled_overrides(job, protocol, scale, runs), **extra},
+            {**scaled_overrides(job, protocol, scale, runs, seed), **extra},
             progress,
         )
         for job in protocol.jobs
@@ -187,8 +195,12 @@ def reproduce(
     only: Iterable[str] | None = None,
     ray_address: str | None = None,
     save_buffers: bool = False,
+    seed: int = 0,
 ) -> list[Path]:
     """Run a paper target (or ``all``) and write its report; returns the report files.
+
+    ``seed`` is every job's base seed (default 0, the seeds of ``results/scale1``): more runs of a
+    protocol go to another ``out`` folder with another seed, and ``macph claims --more-runs`` pools them.
 
     ``only`` keeps the jobs whose preset or job name is listed (e.g. ``("macph", "maddpg")``), so the
     configurations that matter most can be trained first; the report then covers the jobs that are
@@ -200,6 +212,8 @@ def reproduce(
     names = list(PROTOCOLS) if target == "all" else [get_protocol(target).name]
     if jobs <= 0:
         raise ValueError(f"--jobs must be > 0, got {jobs}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {seed!r}")
     wanted = set(only or ())
     if wanted:
         known = {j.preset for n in names for j in PROTOCOLS[n].jobs} | {
@@ -213,7 +227,7 @@ def reproduce(
     files: list[Path] = []
     for name in names:
         protocol = PROTOCOLS[name]
-        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray, save_buffers)
+        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray, save_buffers, seed)
         if wanted:  # job_specs keeps the protocol's job order
             specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:
@@ -221,7 +235,7 @@ def reproduce(
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray, ray_address=ray_address)
         proto_dir = Path(out) / name
         # the report covers every finished job of the protocol, also those an earlier --only call trained
-        every = job_specs(protocol, Path(out), scale, runs, False)
+        every = job_specs(protocol, Path(out), scale, runs, False, seed=seed)
         done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
         status = dict(results)
         record = {
@@ -230,6 +244,7 @@ def reproduce(
             "window": protocol.window,
             "scale": scale,
             "runs": runs,
+            "seed": seed,
             "jobs": [
                 {"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))} for s in every
             ],
