@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import tempfile
 import time
 
 from benchmarl.experiment.callback import Callback
@@ -59,6 +60,7 @@ def main() -> None:
     cfg.checkpoint_interval = 0
     cfg.create_json = False
     cfg.render = False
+    cfg.save_folder = tempfile.mkdtemp(prefix="benchmarl-")  # BenchMARL writes its experiment folder there
     if args.independent:
         cfg.share_policy_params = False
     algo = MaddpgConfig.get_from_yaml()
