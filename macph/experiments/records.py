@@ -439,8 +439,9 @@ def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
     same runs twice.
 
     Raises:
-        ValueError: no records; a record unfinished or resumed without its buffers; configs that differ
-            in anything but the seed and the run count (:data:`_RUN_KEYS`); two records with one base seed.
+        ValueError: no records; a record unfinished or resumed without its buffers; records that trained
+            different things (their :func:`~macph.training.config.training_identity` differs in anything but
+            the seed and the run count, :data:`_RUN_KEYS`); two records with one base seed.
     """
     recs = list(records)
     if not recs:
@@ -453,7 +454,15 @@ def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
             raise ValueError(f"{r.path}: {why}; only finished, uninterrupted runs are pooled")
 
     def identity(r: RunRecord) -> dict:
-        return {k: v for k, v in r.config.items() if k not in _RUN_KEYS}
+        # what the run trained (macph.training.config.training_identity: defaults filled in for records written
+        # before a field existed, record-only fields dropped); the raw config where it does not load as one
+        from macph.training.config import load_config, training_identity
+
+        try:
+            data = training_identity(load_config(Path(r.path) / CONFIG_FILE))
+        except (OSError, ValueError):
+            data = dict(r.config)
+        return {k: v for k, v in data.items() if k not in _RUN_KEYS}
 
     first = identity(recs[0])
     for r in recs[1:]:
