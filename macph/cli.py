@@ -254,17 +254,26 @@ def compare(
         None, help="Evaluation points in the final window M (default: the paper's, 40 navigation / 20 communication)."
     ),
     reps: int = typer.Option(2000, help="Bootstrap resamples."),
+    also_a: list[Path] = typer.Option(
+        [],
+        "--also-a",
+        help="More runs of A's configuration trained with another base seed (`macph reproduce --seed`), "
+        "pooled with A's. Repeatable.",
+    ),
+    also_b: list[Path] = typer.Option([], "--also-b", help="The same for B."),
 ) -> None:
     try:
-        from macph.experiments.compare import compare_scores, format_comparison, load_scores
+        from macph.experiments.compare import compare_scores, format_comparison, load_pooled_scores
 
         if reps < 100:
             raise ValueError(f"--reps must be >= 100, got {reps}")
-        rec_a, a = load_scores(run_a, window)
-        rec_b, b = load_scores(run_b, window)
+        rec_a, a = load_pooled_scores([run_a, *also_a], window)
+        rec_b, b = load_pooled_scores([run_b, *also_b], window)
         if rec_a.scenario != rec_b.scenario:
             raise ValueError(f"{run_a} is {rec_a.scenario} and {run_b} is {rec_b.scenario}: not comparable")
-        text = format_comparison(str(run_a), str(run_b), compare_scores(a, b, reps))
+        name_a = " + ".join(str(p) for p in (run_a, *also_a)) + (f" ({rec_a.runs} runs)" if also_a else "")
+        name_b = " + ".join(str(p) for p in (run_b, *also_b)) + (f" ({rec_b.runs} runs)" if also_b else "")
+        text = format_comparison(name_a, name_b, compare_scores(a, b, reps))
     except _user_errors() as exc:
         _fail(exc)
     for path, rec in ((run_a, rec_a), (run_b, rec_b)):

@@ -17,11 +17,11 @@ import numpy as np
 
 from macph.buffers.config import PER_RUN_FIELDS
 from macph.experiments import paper
-from macph.experiments.records import RunRecord, load_record, split_per_run
+from macph.experiments.records import RunRecord, load_record, merge_runs, split_per_run
 from macph.metrics import eval_points, stage_bounds
 from macph.metrics.intervals import Comparison, compare
 
-__all__ = ["run_scores", "record_scores", "load_scores", "compare_scores", "format_comparison"]
+__all__ = ["run_scores", "record_scores", "load_scores", "load_pooled_scores", "compare_scores", "format_comparison"]
 
 
 def run_scores(
@@ -51,7 +51,7 @@ def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.nda
     return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
 
 
-def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunRecord, dict[str, np.ndarray]]:
+def _single(run_dir: str | Path) -> RunRecord:
     rec = load_record(run_dir)
     parts = split_per_run(rec)
     if len(parts) > 1:
@@ -59,6 +59,23 @@ def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunReco
             f"{run_dir} trained {len(parts)} configurations as one batched job (per-run values of "
             f"{', '.join(k for k in PER_RUN_FIELDS if isinstance(rec.get(k), list))}); compare its report instead"
         )
+    return rec
+
+
+def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunRecord, dict[str, np.ndarray]]:
+    rec = _single(run_dir)
+    return rec, record_scores(rec, window)
+
+
+def load_pooled_scores(
+    run_dirs: Sequence[str | Path], window: int | None = None
+) -> tuple[RunRecord, dict[str, np.ndarray]]:
+    """:func:`load_scores` of one directory, or of several trained with different base seeds pooled into
+    one record (:func:`macph.experiments.records.merge_runs`: the same configuration, finished and
+    uninterrupted)."""
+    if len(run_dirs) == 1:
+        return load_scores(run_dirs[0], window)
+    rec = merge_runs([_single(d) for d in run_dirs])
     return rec, record_scores(rec, window)
 
 

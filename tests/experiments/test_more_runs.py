@@ -98,3 +98,17 @@ def test_claims_command_more_runs_errors(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "not a folder" in res.output
     res = CliRunner().invoke(app, ["reproduce", "table2", "--seed", "-1", "--out", str(tmp_path / "x")])
     assert res.exit_code == 2 and "--seed" in res.output
+
+
+def test_compare_command_pools_also_runs(tmp_path: Path) -> None:
+    offsets = [-1.0, 0.0, 1.0, 0.0, 0.0]
+    a = _run(tmp_path / "s0", "macph", [-50 + o for o in offsets], 0)
+    b = _run(tmp_path / "s0", "maddpg", [-60 + o for o in offsets], 0)
+    a2 = _run(tmp_path / "s1", "macph", [-40 + o for o in offsets], 1000)
+    res = CliRunner().invoke(app, ["compare", str(a), str(b), "--also-a", str(a2)])
+    assert res.exit_code == 0, res.output
+    # A pooled: ten runs averaging -45; B: -60
+    assert "(10 runs)" in res.output and "| -45.00 [" in res.output and "| 15.00 [" in res.output
+    # the same directory twice is the same runs twice: refused
+    res = CliRunner().invoke(app, ["compare", str(a), str(b), "--also-a", str(a)])
+    assert res.exit_code == 2 and "share a base seed" in res.output
