@@ -64,6 +64,7 @@ __all__ = [
     "tune_gains",
     "measure",
     "load_references",
+    "references_path",
     "TUNING_SEED",
     "EVALUATION_SEED",
     "mean_ci",
@@ -558,17 +559,27 @@ def measure(
     return rows
 
 
+REFERENCES_FILE = "results/references/references.json"
+"""Where the measured reference returns live, relative to the repository (or the working directory)."""
+
+
+def references_path() -> Any:
+    """``results/references/references.json`` of the checkout this package is in, else of the working
+    directory (a copy of the package outside the repository, an installed wheel); the first path when neither
+    exists."""
+    from pathlib import Path
+
+    candidates = [Path(__file__).resolve().parents[2] / REFERENCES_FILE, Path.cwd() / REFERENCES_FILE]
+    return next((c for c in candidates if c.is_file()), candidates[0])
+
+
 def load_references(path: str | None = None) -> dict[tuple[str, int, str, str], dict[str, Any]]:
-    """The ``default``-variant rows of ``results/references/references.json`` keyed by
-    ``(scenario, phase, policy, convention)``."""
+    """The ``default``-variant rows of ``results/references/references.json`` (:func:`references_path`)
+    keyed by ``(scenario, phase, policy, convention)``."""
     import json
     from pathlib import Path
 
-    p = (
-        Path(path)
-        if path is not None
-        else Path(__file__).resolve().parents[2] / "results" / "references" / "references.json"
-    )
+    p = Path(path) if path is not None else references_path()
     rows = json.loads(p.read_text())["rows"]
     return {(r["scenario"], r["phase"], r["policy"], r["convention"]): r for r in rows if r["variant"] == "default"}
 

@@ -785,6 +785,13 @@ def _reference_lines(scenario: str, phases: Sequence[int]) -> list[str]:
                 ]
             )
     if not rows:
+        from macph.envs.reference import REFERENCES_FILE, references_path
+
+        if not references_path().is_file():  # say so rather than drop the rows silently
+            return [
+                "",
+                f"Reference policies: not shown, `{REFERENCES_FILE}` was not found (next to the package or in the working directory).",
+            ]
         return []
     return [
         "",

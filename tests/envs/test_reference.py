@@ -229,3 +229,27 @@ def test_load_references_keys_the_default_rows():
     assert nav["kp"] == 18.0 and nav["action_set"] == "simplex" and nav["seed"] == 2
     assert nav["mean"] > rnd["mean"]
     assert refs[("communication-ns", 1, "oracle", "mpe")]["n_obstacles"] == 2
+
+
+def test_references_found_from_the_working_directory_when_the_package_is_elsewhere(tmp_path, monkeypatch):
+    import macph.envs.reference as ref
+
+    # a copy of the package outside any checkout (an installed wheel, a frozen copy): nothing next to it
+    monkeypatch.setattr(ref, "__file__", str(tmp_path / "site" / "macph" / "envs" / "reference.py"))
+    work = tmp_path / "work"
+    (work / "results" / "references").mkdir(parents=True)
+    row = {"variant": "default", "scenario": "navigation", "phase": 0, "policy": "scripted", "convention": "mpe"}
+    (work / "results" / "references" / "references.json").write_text(json.dumps({"rows": [{**row, "mean": -35.0}]}))
+    monkeypatch.chdir(work)
+    assert ref.references_path() == work / "results" / "references" / "references.json"
+    assert ref.load_references()[("navigation", 0, "scripted", "mpe")]["mean"] == -35.0
+
+
+def test_report_says_when_the_references_are_missing(tmp_path, monkeypatch):
+    import macph.envs.reference as ref
+    from macph.experiments.report import _reference_lines
+
+    monkeypatch.setattr(ref, "__file__", str(tmp_path / "site" / "macph" / "envs" / "reference.py"))
+    monkeypatch.chdir(tmp_path)
+    lines = _reference_lines("navigation", [0])
+    assert any("not shown" in line and "references.json" in line for line in lines)
