@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -563,12 +564,10 @@ REFERENCES_FILE = "results/references/references.json"
 """Where the measured reference returns live, relative to the repository (or the working directory)."""
 
 
-def references_path() -> Any:
+def references_path() -> Path:
     """``results/references/references.json`` of the checkout this package is in, else of the working
     directory (a copy of the package outside the repository, an installed wheel); the first path when neither
     exists."""
-    from pathlib import Path
-
     candidates = [Path(__file__).resolve().parents[2] / REFERENCES_FILE, Path.cwd() / REFERENCES_FILE]
     return next((c for c in candidates if c.is_file()), candidates[0])
 
@@ -577,7 +576,6 @@ def load_references(path: str | None = None) -> dict[tuple[str, int, str, str], 
     """The ``default``-variant rows of ``results/references/references.json`` (:func:`references_path`)
     keyed by ``(scenario, phase, policy, convention)``."""
     import json
-    from pathlib import Path
 
     p = Path(path) if path is not None else references_path()
     rows = json.loads(p.read_text())["rows"]
@@ -587,7 +585,6 @@ def load_references(path: str | None = None) -> dict[tuple[str, int, str, str], 
 def _main(argv: list[str] | None = None) -> int:
     import argparse
     import json
-    from pathlib import Path
 
     ap = argparse.ArgumentParser(prog="python -m macph.envs.reference", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)

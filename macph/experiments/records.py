@@ -208,6 +208,12 @@ class RunRecord:
         expected = int(steps) // every - (starts - 1) // every
         return int(updates) < expected
 
+    @property
+    def finished_uninterrupted(self) -> bool:
+        """Every planned episode recorded and never resumed without its buffers: the protocol's training,
+        what claims, grids and pooled comparisons use."""
+        return self.complete and not self.resumed_without_buffers
+
     def get(self, dotted_key: str, default: Any = None) -> Any:
         """Nested config lookup, e.g. ``record.get("learner.replay.recent")``."""
         node: Any = self.config
@@ -416,7 +422,7 @@ def load_finished(run_dir: str | os.PathLike[str]) -> RunRecord | None:
         rec = load_record(run_dir)
     except ValueError:
         return None
-    return rec if rec.complete and not rec.resumed_without_buffers else None
+    return rec if rec.finished_uninterrupted else None
 
 
 _RUN_KEYS = ("seed", "runs", "seeds", "run_indices", "save_buffers")
@@ -449,7 +455,7 @@ def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
     if len(recs) == 1:
         return recs[0]
     for r in recs:
-        if not r.complete or r.resumed_without_buffers:
+        if not r.finished_uninterrupted:
             why = "unfinished" if not r.complete else "resumed without its replay buffers"
             raise ValueError(f"{r.path}: {why}; only finished, uninterrupted runs are pooled")
 
@@ -480,9 +486,9 @@ def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
         )
     returns = np.concatenate([r.returns for r in recs], axis=0)
     returns.setflags(write=False)
-    agent = None
-    if all(r.agent_returns is not None for r in recs):
-        agent = np.concatenate([r.agent_returns for r in recs], axis=0)  # type: ignore[misc]
+    agents = [r.agent_returns for r in recs if r.agent_returns is not None]
+    agent = np.concatenate(agents, axis=0) if len(agents) == len(recs) else None
+    if agent is not None:
         agent.setflags(write=False)
     cfg = _deep_copy(recs[0].config)
     cfg["runs"] = int(returns.shape[0])
