@@ -293,16 +293,26 @@ def _claims_table(root: Path) -> list[str]:
     return lines
 
 
-def _pooled(roots: Sequence[Path], scenario: str, job: str) -> list[RunRecord]:
-    """The finished, uninterrupted records of ``job`` under each root that has one, in the roots' order."""
-    recs = [load_finished(_run_dir(r, scenario, job)) for r in roots]
-    return [r for r in recs if r is not None]
+def _pooled_pair(
+    roots: Sequence[Path], scenario: str, job_a: str, job_b: str
+) -> tuple[list[RunRecord], list[RunRecord]]:
+    """The finished, uninterrupted records of ``job_a`` and ``job_b`` under each root that holds both, in
+    the roots' order. A root with only one side finished adds to neither, so the two sides always pool the
+    same batches (the same base seeds and numbers of runs; ``docs/readings.md``, more runs)."""
+    pa: list[RunRecord] = []
+    pb: list[RunRecord] = []
+    for r in roots:
+        ra, rb = load_finished(_run_dir(r, scenario, job_a)), load_finished(_run_dir(r, scenario, job_b))
+        if ra is not None and rb is not None:
+            pa.append(ra)
+            pb.append(rb)
+    return pa, pb
 
 
 def _more_runs_table(root: Path, more: Sequence[Path]) -> list[str]:
     """The mean claims again with the runs of ``more`` (the same protocols trained with other base seeds,
     ``macph reproduce --seed``) pooled with ``root``'s: one row per score of every claim for which some
-    folder of ``more`` holds both sides."""
+    folder of ``more`` holds both sides; a folder holding one side only is left out of both."""
     lines = [
         "| claim | score | runs A / B | ours A [95% CI] | ours B [95% CI] | A − B [95% CI] | verdict | base seeds |",
         "|---|---|---|---|---|---|---|---|",
@@ -311,7 +321,7 @@ def _more_runs_table(root: Path, more: Sequence[Path]) -> list[str]:
     for claim in CLAIMS:
         if claim.kind != "mean":
             continue
-        pa, pb = _pooled([root, *more], claim.scenario, claim.a), _pooled([root, *more], claim.scenario, claim.b)
+        pa, pb = _pooled_pair([root, *more], claim.scenario, claim.a, claim.b)
         if len(pa) < 2 or len(pb) < 2:
             continue
         ra, rb = merge_runs(pa), merge_runs(pb)
@@ -532,7 +542,10 @@ def render_reproduction(
             + ", ".join(f"`{m}`" for m in more)
             + " (the same protocols trained with other base seeds, `macph reproduce --seed`; every run's "
             "streams derive from its base seed and index, so the runs are independent). Only the claims whose "
-            "two sides were trained again are listed.",
+            "two sides were trained again are listed, and a folder counts only where both sides finished in "
+            "it, so the two sides pool the same batches. Each added batch is another look at the same "
+            "question: the 95 % CIs are nominal (not corrected for repeated looks), so one that clears 0 "
+            "only barely is weak evidence (`docs/readings.md`, more runs).",
             "",
             *_more_runs_table(root, more),
             "",

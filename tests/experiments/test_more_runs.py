@@ -112,3 +112,26 @@ def test_compare_command_pools_also_runs(tmp_path: Path) -> None:
     # the same directory twice is the same runs twice: refused
     res = CliRunner().invoke(app, ["compare", str(a), str(b), "--also-a", str(a)])
     assert res.exit_code == 2 and "share a base seed" in res.output
+
+
+def test_claims_pool_only_folders_holding_both_sides(tmp_path: Path) -> None:
+    root, s1, s2 = tmp_path / "scale1", tmp_path / "seed1000", tmp_path / "seed2000"
+    offsets = [-1.0, 0.0, 1.0, 0.0, 0.0]
+    _run(root, "maddpg", [-60 + o for o in offsets], 0)
+    _run(root, "macph", [-50 + o for o in offsets], 0)
+    _run(s1, "maddpg", [-60 + o for o in offsets], 1000)
+    _run(s1, "macph", [-40 + o for o in offsets], 1000)
+    _run(s2, "maddpg", [-90 + o for o in offsets], 2000)  # its MACPH has not run: seed 2000 joins neither side
+    text = render_reproduction(root, None, [s1, s2])
+    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
+    row = next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+    # as without seed 2000: MACPH -45.00, MADDPG -60.00 over 10 runs each (MADDPG would be -70.00 over 15)
+    assert "| 10 / 10 |" in row and "-45.00" in row and "-60.00" in row and "+15.00" in row
+    assert "0, 1000 |" in row and "2000" not in row
+    _run(s2, "macph", [-30 + o for o in offsets], 2000)
+    text = render_reproduction(root, None, [s1, s2])
+    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
+    row = next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+    # all three batches: MACPH (-50 - 40 - 30) / 3 = -40.00, MADDPG (-60 - 60 - 90) / 3 = -70.00, +30.00
+    assert "| 15 / 15 |" in row and "-40.00" in row and "-70.00" in row and "+30.00" in row
+    assert "0, 1000, 2000 |" in row
