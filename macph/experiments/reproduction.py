@@ -322,7 +322,7 @@ def _more_runs_table(root: Path, more: Sequence[Path]) -> list[str]:
         if claim.kind != "mean":
             continue
         pa, pb = _pooled_pair([root, *more], claim.scenario, claim.a, claim.b)
-        if len(pa) < 2 or len(pb) < 2:
+        if len(pa) < 2:  # _pooled_pair keeps both sides the same length
             continue
         ra, rb = merge_runs(pa), merge_runs(pb)
         seeds = ", ".join(str(x) for x in ra.config["merged_seeds"])

@@ -34,6 +34,12 @@ def _run(root: Path, job: str, levels: list[float], seed: int, **extra) -> Path:
     return write_record(root / "table2" / f"navigation-{job}", cfg, ret, meta={"status": "done", "base_seed": seed})
 
 
+def _pooled_row(text: str) -> str:
+    """The MACPH-against-MADDPG navigation row of REPRODUCTION.md's "more runs" section."""
+    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
+    return next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+
+
 def test_merge_runs_concatenates_runs_in_order(tmp_path: Path) -> None:
     a = load_record(_run(tmp_path / "a", "macph", [-50, -51, -49], 0))
     b = load_record(_run(tmp_path / "b", "macph", [-40, -41], 1000))
@@ -77,8 +83,7 @@ def test_claims_pool_more_runs(tmp_path: Path) -> None:
     _run(more, "maddpg", [-60 + o for o in offsets], 1000)
     _run(more, "macph", [-40 + o for o in offsets], 1000)
     text = render_reproduction(root, None, [more])
-    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
-    row = next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+    row = _pooled_row(text)
     # pooled MACPH: five runs at -50 and five at -40 (offsets sum to 0) -> -45.00; MADDPG -60.00; A - B = +15.00
     assert "| 10 / 10 |" in row and "-45.00" in row and "-60.00" in row and "+15.00" in row
     assert "| holds |" in row and "0, 1000" in row
@@ -123,15 +128,13 @@ def test_claims_pool_only_folders_holding_both_sides(tmp_path: Path) -> None:
     _run(s1, "macph", [-40 + o for o in offsets], 1000)
     _run(s2, "maddpg", [-90 + o for o in offsets], 2000)  # its MACPH has not run: seed 2000 joins neither side
     text = render_reproduction(root, None, [s1, s2])
-    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
-    row = next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+    row = _pooled_row(text)
     # as without seed 2000: MACPH -45.00, MADDPG -60.00 over 10 runs each (MADDPG would be -70.00 over 15)
     assert "| 10 / 10 |" in row and "-45.00" in row and "-60.00" in row and "+15.00" in row
     assert "0, 1000 |" in row and "2000" not in row
     _run(s2, "macph", [-30 + o for o in offsets], 2000)
     text = render_reproduction(root, None, [s1, s2])
-    section = text.split("## The same claims with more runs")[1].split("\n## ")[0]
-    row = next(line for line in section.splitlines() if line.startswith("| MACPH above MADDPG (navigation)"))
+    row = _pooled_row(text)
     # all three batches: MACPH (-50 - 40 - 30) / 3 = -40.00, MADDPG (-60 - 60 - 90) / 3 = -70.00, +30.00
     assert "| 15 / 15 |" in row and "-40.00" in row and "-70.00" in row and "+30.00" in row
     assert "0, 1000, 2000 |" in row
