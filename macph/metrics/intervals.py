@@ -15,7 +15,8 @@ Every function takes plain arrays; ``rliable`` and ``scipy`` are imported when f
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 from typing import Literal
 
 import numpy as np
@@ -78,10 +79,20 @@ def _estimate(score_dict: dict, func, reps: int, seed: int) -> tuple[dict, dict]
 
 
 def interval(x: np.ndarray, statistic: Literal["mean", "iqm"] = "mean", reps: int = REPS, seed: int = 0) -> Interval:
-    """``statistic`` over runs with its stratified-bootstrap 95 % percentile CI (rliable)."""
+    """``statistic`` over runs with its stratified-bootstrap 95 % percentile CI (rliable).
+
+    The bootstrap is seeded, so the same scores always give the same interval; it is remembered per
+    process (a report asks for the same configuration's interval once per claim it enters)."""
     a = _scores(x)
+    return _interval_of(a.tobytes(), statistic, reps, seed)
+
+
+@lru_cache(maxsize=4096)
+def _interval_of(raw: bytes, statistic: str, reps: int, seed: int) -> Interval:
+    """``interval`` of the float64 scores in ``raw``; an ``Interval`` is frozen, so sharing it is safe."""
     from rliable import metrics
 
+    a = np.frombuffer(raw, dtype=np.float64)
     agg = {"mean": metrics.aggregate_mean, "iqm": metrics.aggregate_iqm}[statistic]
     point, ci = _estimate({"x": a[:, None]}, lambda s: np.array([agg(s)]), reps, seed)
     return Interval(float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0]))
@@ -131,40 +142,66 @@ def verdict(diff: Interval, n_runs: int) -> str:
 
 @dataclass(frozen=True)
 class Comparison:
-    """Two configurations' scores compared (the claim: ``a`` above ``b``)."""
+    """Two configurations' scores compared (the claim: ``a`` above ``b``).
+
+    The IQMs and the probability of improvement are bootstrapped when first read (most of a
+    comparison's cost, and REPRODUCTION.md prints neither); being seeded, they are the same numbers
+    whenever they are read."""
 
     a: Interval
     """Mean of ``a`` over runs, CI."""
     b: Interval
     """Mean of ``b`` over runs, CI."""
-    a_iqm: Interval
-    b_iqm: Interval
     difference: Interval
     """mean(a) − mean(b), CI."""
-    prob_improvement: Interval
-    """P(a run of a beats a run of b), CI."""
     t: float
     df: float
     p_value: float
     """Welch's two-sided p."""
     verdict: str
     """holds / does not hold / inconclusive at n runs, for "a above b"."""
+    scores_a: np.ndarray = field(repr=False, compare=False)
+    """Per-run scores of ``a`` (float64, shape ``(runs,)``)."""
+    scores_b: np.ndarray = field(repr=False, compare=False)
+    """Per-run scores of ``b``."""
+    reps: int = REPS
+    """Bootstrap resamples of every CI."""
+    seed: int = 0
+    """Seed of every bootstrap."""
+
+    @cached_property
+    def a_iqm(self) -> Interval:
+        """IQM of ``a`` over runs, CI."""
+        return interval(self.scores_a, "iqm", self.reps, self.seed)
+
+    @cached_property
+    def b_iqm(self) -> Interval:
+        """IQM of ``b`` over runs, CI."""
+        return interval(self.scores_b, "iqm", self.reps, self.seed)
+
+    @cached_property
+    def prob_improvement(self) -> Interval:
+        """P(a run of a beats a run of b), CI."""
+        return probability_of_improvement(self.scores_a, self.scores_b, self.reps, self.seed)
 
 
 def compare(a: np.ndarray, b: np.ndarray, reps: int = REPS, seed: int = 0) -> Comparison:
     """Everything a claim "a above b" needs, from the per-run scores of both."""
-    diff = _difference(a, b, reps, seed)
-    t, df, p = welch(a, b)
-    n = min(_scores(a).size, _scores(b).size)
+    sa, sb = _scores(a, "a").copy(), _scores(b, "b").copy()  # owned: the caller may reuse its arrays
+    sa.setflags(write=False)
+    sb.setflags(write=False)
+    diff = _difference(sa, sb, reps, seed)
+    t, df, p = welch(sa, sb)
     return Comparison(
-        a=interval(a, "mean", reps, seed),
-        b=interval(b, "mean", reps, seed),
-        a_iqm=interval(a, "iqm", reps, seed),
-        b_iqm=interval(b, "iqm", reps, seed),
+        a=interval(sa, "mean", reps, seed),
+        b=interval(sb, "mean", reps, seed),
         difference=diff,
-        prob_improvement=probability_of_improvement(a, b, reps, seed),
         t=t,
         df=df,
         p_value=p,
-        verdict=verdict(diff, n),
+        verdict=verdict(diff, min(sa.size, sb.size)),
+        scores_a=sa,
+        scores_b=sb,
+        reps=reps,
+        seed=seed,
     )

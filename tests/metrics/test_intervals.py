@@ -69,3 +69,34 @@ def test_bad_scores_are_refused() -> None:
         I.interval([1.0, float("nan")])
     with pytest.raises(ValueError, match="at least one"):
         I.interval([])
+
+
+def test_compare_reads_iqm_and_improvement_on_demand_with_the_same_numbers() -> None:
+    a = np.array([-55.0, -57.0, -56.0, -54.0, -58.0, -40.0])
+    b = np.array([-59.0, -56.5, -60.0, -58.0, -61.0])
+    c = I.compare(a, b, reps=300, seed=3)
+    assert "prob_improvement" not in vars(c)  # not bootstrapped until read
+    assert c.a_iqm.value == pytest.approx(-55.5)  # middle half of 6 runs: -57, -56, -55, -54
+    assert c.b_iqm.value == pytest.approx(-59.0)  # middle three of 5 runs: -60, -59, -58
+    # 30 pairs: a's -55, -56, -54, -40 beat all five of b; -57 beats four; -58 beats three and ties one
+    assert c.prob_improvement.value == pytest.approx(27.5 / 30)
+    assert c.prob_improvement == I.probability_of_improvement(a, b, reps=300, seed=3)
+    assert c.b_iqm == I.interval(b, "iqm", reps=300, seed=3)
+
+
+def test_compare_keeps_its_own_copy_of_the_scores() -> None:
+    a = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    b = np.array([0.0, 1.0, 0.5, 1.5, 1.0])
+    c = I.compare(a, b, reps=200)
+    a[:] = 100.0  # the caller reuses its array before reading the lazy fields
+    assert c.a_iqm.value == pytest.approx(3.0)
+    assert c.prob_improvement.value == pytest.approx(23 / 25)  # a's 1.0 beats 0, 0.5, ties two 1.0s, loses to 1.5
+
+
+def test_remembered_interval_matches_a_fresh_bootstrap_and_follows_new_values() -> None:
+    x = np.array([-20.0, -21.5, -19.0, -22.0, -20.5])
+    first = I.interval(x, reps=500, seed=1)
+    I._interval_of.cache_clear()
+    assert I.interval(x, reps=500, seed=1) == first  # the same numbers with or without the memo
+    x[0] = -10.0
+    assert I.interval(x, reps=500, seed=1).value == pytest.approx(x.mean())
