@@ -132,6 +132,12 @@ class LearnerConfig:
     ``fp32``, or ``bf16`` = bfloat16 inputs with float32 accumulation for the input and hidden layers on the
     CPU's matrix units, everything else float32 (master weights, Adam, targets, TD errors, priorities,
     losses). Acting stays float32. Not yet shown equivalent at the paper's scale: reproductions use fp32."""
+    compile: bool = False
+    """Run the update's pure tensor arithmetic (targets, critic and actor losses with their backward passes,
+    APSN's distance) under ``torch.compile`` (inductor; a C++ compiler on the CPU), which fuses its elementwise
+    passes. Random numbers are drawn outside the compiled region, so seeds, resume and lockstep behave as
+    eager; results agree with eager to float32 rounding, not bit for bit. Without a compiler it falls back
+    to eager with one warning (macph/learner/compiled.py, docs/speed.md)."""
     update_threads: int = 0
     """Torch intra-op threads used inside :meth:`~macph.learner.learner.Learner.update` only (restored
     afterwards); 0 = keep the process's setting (``TrainConfig.threads``). Acting runs tiny ops that are
@@ -158,6 +164,8 @@ class LearnerConfig:
             _fail(c, "precision", self.precision, "'fp32' or 'bf16'")
         if not isinstance(self.share_params, bool):
             _fail(c, "share_params", self.share_params, "a bool")
+        if not isinstance(self.compile, bool):
+            _fail(c, "compile", self.compile, "a bool")
         if not (
             isinstance(self.update_threads, int)
             and not isinstance(self.update_threads, bool)

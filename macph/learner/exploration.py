@@ -49,7 +49,17 @@ class GumbelExploration:
     def reset_noise(self, params: Sequence[Tensor]) -> None:
         """No episode-level state: a no-op."""
 
-    def adapt(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> dict[str, Tensor]:
+    def draw_adapt_noise(self, params: Sequence[Tensor], logits_shape: tuple[int, ...]) -> list[Tensor]:
+        """The random numbers one :meth:`adapt` consumes: none."""
+        return []
+
+    def adapt(
+        self,
+        params: Sequence[Tensor],
+        obs: Tensor,
+        clean_logits: Tensor | None = None,
+        noise: Sequence[Tensor] | None = None,
+    ) -> dict[str, Tensor]:
         """Nothing to adapt; returns no statistics."""
         return {}
 
@@ -129,15 +139,34 @@ class ParamNoiseExploration:
             )
         return head_softmax(logits, self.heads)
 
+    def draw_adapt_noise(self, params: Sequence[Tensor], logits_shape: tuple[int, ...]) -> list[Tensor]:
+        """The random numbers one :meth:`adapt` consumes, drawn now, in the order it uses them: ``N(0, 1)`` of
+        every actor tensor's shape (the fresh perturbation), then, for ``distance="sample"``, ``U[0, 1)`` of
+        the logits' shape ``[R·N, B, act_dim]`` (the shared Gumbel noise). The update draws them before its
+        arithmetic so that the arithmetic is a pure function of tensors (and can be compiled)."""
+        out = [torch.randn(p.shape, generator=self.gen, device=p.device) for p in params]
+        if self.cfg.distance == "sample":
+            out.append(torch.rand(logits_shape, generator=self.gen, device=params[0].device))
+        return out
+
     @torch.no_grad()
-    def distance(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> Tensor:
+    def distance(
+        self,
+        params: Sequence[Tensor],
+        obs: Tensor,
+        clean_logits: Tensor | None = None,
+        noise: Sequence[Tensor] | None = None,
+    ) -> Tensor:
         """RMS distance ``d [R, N]`` between the clean actor and a fresh perturbation (``cfg.distance``).
 
         ``obs [R·N, B, obs_dim]`` are each (run, agent)'s own observations from the update's batch;
-        ``clean_logits`` (same rows) may be passed to reuse the actor loss's forward pass.
+        ``clean_logits`` (same rows) may be passed to reuse the actor loss's forward pass; ``noise`` is
+        :meth:`draw_adapt_noise`'s output (drawn here when None). A pure function of its tensors.
         """
-        fresh = [torch.empty_like(p) for p in params]
-        self._perturb_into(params, fresh)
+        if noise is None:
+            noise = self.draw_adapt_noise(params, (obs.shape[0], obs.shape[1], sum(self.heads)))
+        sig = self.sigma.reshape(-1, 1, 1)  # [R·N, 1, 1] broadcasts over each group's tensor
+        fresh = [e * sig + p.detach() for e, p in zip(noise, params)]
         if clean_logits is None:
             clean_logits = mlp_forward([p.detach() for p in params], obs, self.activation, self.layer_norm)
         clean, noisy = clean_logits.detach(), mlp_forward(fresh, obs, self.activation, self.layer_norm)
@@ -146,7 +175,7 @@ class ParamNoiseExploration:
         elif self.cfg.distance == "logits":
             diff = clean - noisy
         else:  # "sample": the acted actions, one Gumbel noise for both
-            u = torch.rand(clean.shape, generator=self.gen, device=clean.device)
+            u = noise[len(params)]
             diff = gumbel_softmax(clean, self.heads, u) - gumbel_softmax(noisy, self.heads, u)
         if self.real is None:
             return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
@@ -154,9 +183,8 @@ class ParamNoiseExploration:
         return per_slot.sqrt().reshape(self.R, self.N)
 
     @torch.no_grad()
-    def adapt(self, params: Sequence[Tensor], obs: Tensor, clean_logits: Tensor | None = None) -> dict[str, Tensor]:
-        """Measure ``d`` and move σ one step (Eq. 14); returns ``{"sigma", "apsn_distance"}`` ``[R, N]``."""
-        d = self.distance(params, obs, clean_logits)
+    def step_sigma(self, d: Tensor) -> dict[str, Tensor]:
+        """Move σ one step from the measured distance ``d [R, N]`` (Eq. 14); returns ``{"sigma", "apsn_distance"}``."""
         a = self.cfg.alpha
         dev = d.device
         des = torch.tensor(
@@ -169,6 +197,17 @@ class ParamNoiseExploration:
         self.sigma.mul_(factor)
         self.last_distance.copy_(d)
         return {"sigma": self.sigma.clone(), "apsn_distance": d}
+
+    @torch.no_grad()
+    def adapt(
+        self,
+        params: Sequence[Tensor],
+        obs: Tensor,
+        clean_logits: Tensor | None = None,
+        noise: Sequence[Tensor] | None = None,
+    ) -> dict[str, Tensor]:
+        """Measure ``d`` and move σ one step (Eq. 14); returns ``{"sigma", "apsn_distance"}`` ``[R, N]``."""
+        return self.step_sigma(self.distance(params, obs, clean_logits, noise))
 
     def state_dict(self) -> dict[str, Any]:
         return {

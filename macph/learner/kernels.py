@@ -33,6 +33,7 @@ __all__ = [
     "mlp_forward_fast",
     "mlp_forward_mixed",
     "mlp_forward_layer_norm",
+    "mlp_forward_plain",
     "mlp_forward_reference",
 ]
 
@@ -130,37 +131,102 @@ CHUNK_ROWS = 256
 """Rows per chunk of a gradient-free forward pass: [G, 256, 64] float32 activations are 64 KiB per group."""
 
 
+NARROW = 16
+"""Output widths below which a batched product ``[G, M, K] @ [G, K, N]`` is computed transposed."""
+
+
+def bmm_oriented(a: Tensor, b: Tensor) -> Tensor:
+    """``a @ b`` for ``a [G, M, K]``, ``b [G, K, N]``, each product in the orientation the BLAS does fast.
+
+    MKL's batched GEMM is slow for a narrow output (N < :data:`NARROW`, e.g. a critic's 64 -> 1 or an
+    actor's 64 -> 5 layer: 2-6 GFLOP/s on the 2026-12-17 host, 4-6x slower than the same product
+    transposed), so those are computed as ``(bᵀ aᵀ)ᵀ``, a strided view of a ``[G, N, M]`` result. A
+    product with K = 1 is an outer product: a broadcast multiply. The value is the same product; only the
+    order of the float32 sums may differ (``bench/bmm_orientation.py`` measures each shape)."""
+    M, K, N = a.shape[-2], a.shape[-1], b.shape[-1]
+    if K == 1:
+        return a * b
+    if N < NARROW and M >= NARROW:
+        return torch.bmm(b.mT, a.mT).mT
+    return torch.bmm(a, b)
+
+
+class _OrientedBmm(torch.autograd.Function):
+    """``a @ b`` with :func:`bmm_oriented` in the forward and in both backward products
+    (``∂a = g bᵀ``, ``∂b = aᵀ g``: each again oriented by its own output width)."""
+
+    @staticmethod
+    def forward(ctx, a: Tensor, b: Tensor) -> Tensor:  # noqa: ANN001 - autograd signature
+        ctx.save_for_backward(a, b)
+        return bmm_oriented(a, b)
+
+    @staticmethod
+    def backward(ctx, g: Tensor) -> tuple[Tensor | None, Tensor | None]:  # noqa: ANN001
+        a, b = ctx.saved_tensors
+        ga = bmm_oriented(g, b.mT) if ctx.needs_input_grad[0] else None
+        gb = bmm_oriented(a.mT, g).contiguous() if ctx.needs_input_grad[1] else None
+        return ga, gb
+
+
+def matmul(a: Tensor, b: Tensor) -> Tensor:
+    """Batched ``a @ b`` (:func:`bmm_oriented`), differentiable; plain ``bmm`` where neither product of the
+    backward nor the forward is narrow."""
+    if torch.is_grad_enabled() and (a.requires_grad or b.requires_grad):
+        return _OrientedBmm.apply(a, b)
+    return bmm_oriented(a, b)
+
+
+def _narrow(rows: int, out: int) -> bool:
+    return out < NARROW and rows >= NARROW
+
+
+def linear_out(h: Tensor, W: Tensor, b: Tensor) -> Tensor:
+    """The linear output layer ``h W + b`` (logits or Q), oriented: for a narrow output without autograd one
+    ``baddbmm`` of the transposed product (the bias is added by the GEMM), with autograd
+    :func:`matmul` and the bias."""
+    if torch.is_grad_enabled() and (h.requires_grad or W.requires_grad or b.requires_grad):
+        return matmul(h, W) + b
+    if _narrow(h.shape[1], W.shape[-1]):
+        return torch.baddbmm(b.mT, W.mT, h.mT).mT
+    return torch.baddbmm(b, h, W)
+
+
 def _mlp_forward_whole(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str) -> Tensor:
     act = ACTIVATIONS[activation]
     n = len(params) // 2
     W0, b0 = params[0], params[1]
     small = parts[0].shape[1] <= 64
+    if n == 1:
+        return linear_out(parts[0], W0, b0) if len(parts) == 1 else _first_layer(parts, W0).add_(b0)
     if len(parts) == 1 and small:
-        h = torch.baddbmm(b0, parts[0], W0)
-        if n > 1:
-            h = act(h)
+        h = act(torch.baddbmm(b0, parts[0], W0))
     else:
-        acc: Tensor | None = None
-        off = 0
-        for part in parts:  # at most two parts (observations, actions)
-            w = W0[:, off : off + part.shape[-1]]
-            acc = torch.bmm(part, w) if acc is None else acc.baddbmm_(part, w)
-            off += part.shape[-1]
-        if acc is None or off != W0.shape[1]:
-            raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
-        h = bias_act(acc, b0, activation) if n > 1 else acc.add_(b0)
+        h = bias_act(_first_layer(parts, W0), b0, activation)
     for l in range(1, n):  # a loop over layers, not over groups
         W, b = params[2 * l], params[2 * l + 1]
-        last = l == n - 1
-        if small:
-            h = torch.baddbmm(b, h, W)
-            if not last:
-                h = act(h)
-        elif last:
-            h = torch.bmm(h, W).add_(b)
-        else:
-            h = bias_act(torch.bmm(h, W), b, activation)
+        if l == n - 1:
+            return linear_out(h, W, b)
+        h = act(torch.baddbmm(b, h, W)) if small else bias_act(torch.bmm(h, W), b, activation)
     return h
+
+
+def _first_layer(parts: Sequence[Tensor], W0: Tensor) -> Tensor:
+    """``[x_0, x_1, …] W_0`` without the concatenation: each part times its block of rows of ``W_0``.
+    A part that needs a gradient (the actions in the actor loss) goes through :func:`matmul`, whose
+    backward computes that narrow input gradient transposed."""
+    acc: Tensor | None = None
+    off = 0
+    for part in parts:  # at most two parts (observations, actions)
+        w = W0[:, off : off + part.shape[-1]]
+        if torch.is_grad_enabled() and part.requires_grad:
+            p = matmul(part, w)
+            acc = p if acc is None else acc + p
+        else:
+            acc = torch.bmm(part, w) if acc is None else acc.baddbmm_(part, w)
+        off += part.shape[-1]
+    if acc is None or off != W0.shape[1]:
+        raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
+    return acc
 
 
 def mlp_forward_mixed(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype) -> Tensor:
@@ -204,6 +270,25 @@ def mlp_forward_layer_norm(parts: Sequence[Tensor], params: Sequence[Tensor], ac
     for l in range(1, n):
         h = act(torch.nn.functional.layer_norm(h, h.shape[-1:]))
         h = torch.baddbmm(params[2 * l + 1], h, params[2 * l])
+    return h
+
+
+def mlp_forward_plain(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str = "relu") -> Tensor:
+    """The forward pass in plain out-of-place ops, for compiled regions (``torch.compile`` fuses the bias
+    add and activation into the matmul's epilogue pass itself): the first layer multiplies each input part
+    by its block of rows of ``W_0``, as the fast path, so the concatenated input is never built."""
+    act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
+    W0, off = params[0], 0
+    h: Tensor | None = None
+    for part in parts:
+        p = torch.bmm(part, W0[:, off : off + part.shape[-1]])
+        h = p if h is None else h + p
+        off += part.shape[-1]
+    if h is None or off != W0.shape[1]:
+        raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
+    h = h + params[1]
+    for l in range(1, len(params) // 2):
+        h = torch.bmm(act(h), params[2 * l]) + params[2 * l + 1]
     return h
 
 

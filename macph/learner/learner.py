@@ -62,8 +62,9 @@ import torch
 from torch import Tensor
 
 from macph.buffers.batch import Batch
+from macph.learner.compiled import UpdateFns
 from macph.learner.config import LearnerConfig
-from macph.learner.exploration import make_exploration
+from macph.learner.exploration import ParamNoiseExploration, make_exploration
 from macph.learner.losses import add_target_noise, critic_loss, gumbel_softmax, head_softmax
 from macph.learner.networks import derived_seed, init_mlp, layer_sizes, mlp_forward, run_generators
 from macph.spec import EnvSpec
@@ -378,6 +379,8 @@ class Learner:
         self.gen = torch.Generator(device=self.device)
         self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
         self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor, self._act_mask)
+        self._fns = UpdateFns(self._critic_loss, self._actor_loss, self._distance, cfg.compile, self.device)
+        """The update's pure arithmetic, eager or compiled (``cfg.compile``, read only here)."""
         self.n_updates = 0
         self.n_actor_updates = 0
         self._last_actor_loss = torch.zeros(self.R, self.N, device=self.device)
@@ -446,22 +449,35 @@ class Learner:
             self.critic_target if target else self.critic, self.ci.critic_input(obs, act), obs.shape[2]
         )
 
+    def draw_target_noise(self, B: int) -> tuple[Tensor, Tensor | None]:
+        """The random numbers of one :meth:`td_target`, drawn now: ``U[0, 1)`` for the target actors' Gumbel
+        samples and, with MATD3's smoothing (``target_noise > 0``), ``N(0, 1)`` of the same shape
+        ``[R·L, rows, act_dim]`` (rows: the target actors' rows per group for a batch of B)."""
+        rows = B if isinstance(self.ci, LocalCriticInput) else B * self.N
+        shape = (self.R * self.L, rows, self.ad)
+        u = torch.rand(shape, generator=self.gen, device=self.device)
+        eps = torch.randn(shape, generator=self.gen, device=self.device) if self.cfg.target_noise > 0 else None
+        return u, eps
+
     @torch.no_grad()
-    def td_target(self, batch: Batch) -> tuple[Tensor, Tensor]:
+    def td_target(self, batch: Batch, noise: tuple[Tensor, Tensor | None] | None = None) -> tuple[Tensor, Tensor]:
         """Critic targets ``y [R, N, B]`` (Eq. 5) and the target critics' values ``Q' [C, R, N, B]``.
 
         ``y = r + γ(1 − done)·min_c Q'_c(o', a')``; the min is over C critics (identity for C = 1).
         ``a'_j`` is a fresh Gumbel-softmax sample of target actor j, plus MATD3's clipped smoothing
-        noise when ``target_noise > 0`` (the only place that reads that switch).
+        noise when ``target_noise > 0`` (with :meth:`draw_target_noise`, the only places that read that
+        switch). ``noise``: that method's draws (drawn here when None).
         """
         cfg = self.cfg
+        u, eps = self.draw_target_noise(batch.rew.shape[-1]) if noise is None else noise
 
         def target_policy(x: Tensor) -> Tensor:
             logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm, self._mm)
-            a = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=logits.device))
-            a = add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, self.gen)
-            if self._act_mask is not None and cfg.target_noise > 0:  # padded slots stay exactly 0
-                a = a * self._real  # [G, rows, ad] * [G, 1, ad]
+            a = gumbel_softmax(logits, self.heads, u)
+            if eps is not None:
+                a = add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, eps)
+                if self._act_mask is not None:  # padded slots stay exactly 0
+                    a = a * self._real  # [G, rows, ad] * [G, 1, ad]
             return a
 
         q_next = self._critic_forward(
@@ -530,6 +546,51 @@ class Learner:
         finally:
             torch.set_num_threads(before)
 
+    def _critic_loss(
+        self,
+        critic: list[Tensor],
+        b: Batch,
+        noise: tuple[Tensor, Tensor | None],
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """The critic step's arithmetic before its backward, a pure function of tensors (compiled with
+        ``learner.compile``): the scalar to differentiate, the loss per critic ``[C, R, N]``, ``δ [C, R, N, B]``
+        (detached), the mean of Q_1 ``[R, N]`` and the mean target ``[R, N]``."""
+        y, _ = self.td_target(b, noise)
+        q = self._critic_forward(critic, self.ci.critic_input(b.obs, b.act), b.rew.shape[-1])  # [C, R, N, B]
+        td = q - y  # δ = Q − y (Eq. 4)
+        lc = critic_loss(self.cfg.critic_loss, td, b.weights.expand_as(td), self.cfg.huber_delta)  # [C, R, N]
+        return self._group_sum(lc), lc.detach(), td.detach(), q.detach()[0].mean(dim=-1), y.mean(dim=-1)
+
+    def _actor_loss(
+        self,
+        actor: list[Tensor],
+        critic: list[Tensor],
+        b: Batch,
+        u: Tensor,
+        explore_noise: list[Tensor],
+    ) -> tuple[Tensor, Tensor, Tensor | None]:
+        """The actor step's arithmetic before its backward (policy gradient Eq. 17 through the Gumbel sample
+        ``u``), a pure function of tensors: the scalar to differentiate, the loss ``[R, L]`` (detached), and
+        APSN's distance ``d [R, N]`` measured with the actor as it is before this step (None for Gumbel
+        exploration; its clean logits are shared with the loss)."""
+        cfg, R, L = self.cfg, self.R, self.L
+        own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
+        logits = mlp_forward(actor, own_obs, cfg.activation, cfg.apsn.layer_norm, self._mm)
+        d = self._distance(actor, own_obs, logits, explore_noise)
+        a_new = gumbel_softmax(logits, self.heads, u)
+        critic1 = [p.detach()[: R * L] for p in critic]  # Q_1 only, updated critic, no critic grads
+        q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), b.rew.shape[-1])[0]
+        la = -q_pi.mean(dim=-1) + cfg.actor_reg * self._logit_penalty(logits).reshape(R, L)  # [R, N]
+        return self._group_sum(la), la.detach(), d
+
+    def _distance(
+        self, actor: list[Tensor], own_obs: Tensor, logits: Tensor | None, noise: list[Tensor]
+    ) -> Tensor | None:
+        """APSN's distance ``d [R, N]`` (None without parameter noise: nothing to measure)."""
+        if not isinstance(self.exploration, ParamNoiseExploration):
+            return None
+        return self.exploration.distance(actor, own_obs, logits, noise)
+
     def _update(self, buffer: SamplingBuffer, beta: float) -> dict[str, Tensor]:
         cfg, R, N, L = self.cfg, self.R, self.N, self.L
         groups = getattr(buffer, "groups", N)
@@ -540,54 +601,49 @@ class Learner:
             )
         b = _to_device(buffer.sample(cfg.batch_size, beta), self.device)
         B = b.rew.shape[-1]
+        do_actor = self.n_updates % cfg.policy_delay == 0
+        # Every random number of the update, drawn first in the order the arithmetic uses them (target
+        # actions, APSN's fresh perturbation, the actor's Gumbel sample): the arithmetic below is then a
+        # pure function of tensors, the same eager or compiled, and the generator's stream is the same.
+        target_noise = self.draw_target_noise(B)
+        own_shape = (R * L, B * (N // L), self.ad)  # the actors' rows: own B, or a shared actor's B·N
+        explore_noise = self.exploration.draw_adapt_noise(self.actor, own_shape)
+        actor_u = torch.rand(own_shape, generator=self.gen, device=self.device) if do_actor else None
+        fns = self._fns
 
-        # --- critic (Eq. 9 / Eq. 16)
-        y, _ = self.td_target(b)
-        q = self.critic_values(b.obs, b.act)  # [C, R, N, B]
-        td = q - y  # δ = Q − y (Eq. 4)
-        lc = critic_loss(cfg.critic_loss, td, b.weights.expand_as(td), cfg.huber_delta)  # [C, R, N]
-        for p in self.critic:
-            p.grad = None
-        self._group_sum(lc).backward()  # sum over networks: each receives exactly its own loss's gradient
+        # --- critic (Eq. 9 / Eq. 16); the loss is summed over networks: each gets exactly its own gradient
+        _, lcd, td, q_mean, y_mean = fns.critic.step(self.critic, self.critic, b, target_noise)
         clip_grad_norm_per_group_(self.critic, cfg.grad_clip)
         self.opt_critic.step()
 
         # --- actor every policy_delay-th update (policy gradient Eq. 17 through the Gumbel sample)
-        stats: dict[str, Tensor] = {}
-        own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
-        do_actor = self.n_updates % cfg.policy_delay == 0
-        if do_actor:
-            logits = mlp_forward(self.actor, own_obs, cfg.activation, cfg.apsn.layer_norm, self._mm)
-            stats.update(self.exploration.adapt(self.actor, own_obs, logits))
-            a_new = gumbel_softmax(logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=self.device))
-            critic1 = [p.detach()[: R * L] for p in self.critic]  # Q_1 only, updated critic, no critic grads
-            q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), B)[0]  # [R, N, B]
-            la = -q_pi.mean(dim=-1) + cfg.actor_reg * self._logit_penalty(logits).reshape(R, L)
-            for p in self.actor:
-                p.grad = None
-            self._group_sum(la).backward()
+        if actor_u is not None:
+            _, la, d = fns.actor.step(self.actor, self.actor, self.critic, b, actor_u, explore_noise)
             clip_grad_norm_per_group_(self.actor, cfg.grad_clip)
             self.opt_actor.step()
             self._soft_update()
-            self._last_actor_loss = la.detach()
+            self._last_actor_loss = la
             self.n_actor_updates += 1
         else:
-            stats.update(self.exploration.adapt(self.actor, own_obs, None))
+            d = fns.distance(self.actor, self.ci.actor_obs(b.obs), None, explore_noise)
+        # --- exploration adaptation (APSN, Eq. 14) from the distance measured before the actor step
+        stats: dict[str, Tensor] = {}
+        if d is not None and isinstance(self.exploration, ParamNoiseExploration):
+            stats.update(self.exploration.step_sigma(d))
 
         # --- priorities (Eq. 6): |δ|, the max over twin critics
-        td_abs = td.detach().abs().amax(dim=0)  # [R, N, B]
+        td_abs = td.abs().amax(dim=0)  # [R, N, B]
         # A diverged run must not stop the others: its non-finite |δ| become priority 0 (+ε in
         # the buffer); the run is reported through ``finite`` and stopped by the training loop.
         zero = torch.zeros((), device=self.device)
         buffer.update_priorities(b.indices, torch.where(torch.isfinite(td_abs), td_abs, zero))  # to host in the buffer
         self.n_updates += 1
 
-        lcd = lc.detach()
         stats.update(
             critic_loss=lcd.mean(dim=0),
             actor_loss=self._last_actor_loss,
-            q_mean=q.detach()[0].mean(dim=-1),
-            target_mean=y.mean(dim=-1),
+            q_mean=q_mean,
+            target_mean=y_mean,
             td_abs_mean=td_abs.mean(dim=-1),
             actor_updated=torch.full((R,), do_actor, dtype=torch.bool, device=self.device),
             finite=self._finite_per_run(lcd, self._last_actor_loss),

@@ -108,13 +108,14 @@ def gumbel_softmax(logits: Tensor, heads: Sequence[int], u: Tensor) -> Tensor:
     return torch.cat([softmax_last(p, s) for p, s in zip(parts, scales)], dim=-1)
 
 
-def add_target_noise(a: Tensor, std: float, clip: float, generator: torch.Generator | None = None) -> Tensor:
-    """MATD3 target policy smoothing: ``a + clip(N(0, std²), −clip, clip)`` on every component.
+def add_target_noise(a: Tensor, std: float, clip: float, eps: Tensor) -> Tensor:
+    """MATD3 target policy smoothing: ``a + clip(std·ε, −clip, clip)`` on every component, ``ε ~ N(0, 1)``
+    of ``a``'s shape (given, so this stays a pure function).
 
     As the official MATD3 code, the soft action is not re-clipped or renormalised afterwards.
     Returns ``a`` itself when ``std == 0``.
     """
     if std == 0.0:
         return a
-    noise = torch.randn(a.shape, generator=generator, dtype=a.dtype, device=a.device).mul_(std)
-    return a + noise.clamp_(-clip, clip)
+    _check_same_shape(a, eps, "add_target_noise(a, eps)")
+    return a + (eps * std).clamp(-clip, clip)

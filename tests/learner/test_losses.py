@@ -84,12 +84,15 @@ def test_head_softmax_per_head():
 
 def test_target_noise_is_clipped_and_off_at_zero():
     a = torch.zeros(1000, 5)
-    g = torch.Generator().manual_seed(1)
-    n = add_target_noise(a, 10.0, 0.5, g)
+    eps = torch.randn(1000, 5, generator=torch.Generator().manual_seed(1))
+    n = add_target_noise(a, 10.0, 0.5, eps)
     assert n.abs().max().item() == pytest.approx(0.5)  # std 10 ⇒ almost all clipped
-    assert add_target_noise(a, 0.0, 0.5, g) is a
-    small = add_target_noise(a, 0.2, 0.5, g)
+    assert add_target_noise(a, 0.0, 0.5, eps) is a
+    small = add_target_noise(a, 0.2, 0.5, eps)
     assert 0.15 < small.std().item() < 0.25 and small.abs().max() <= 0.5
+    # hand value: ε = (0.5, −4, 1) at std 0.2 is (0.1, −0.8 → −0.5, 0.2) after the ±0.5 clip
+    out = add_target_noise(torch.ones(3), 0.2, 0.5, torch.tensor([0.5, -4.0, 1.0]))
+    assert torch.allclose(out, torch.tensor([1.1, 0.5, 1.2]))
 
 
 from hypothesis import given, settings  # noqa: E402

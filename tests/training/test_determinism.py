@@ -3,7 +3,11 @@ give the parameters recorded in ``tests/data/determinism.npz``.
 
 A refactoring that keeps results must keep this passing. To record a deliberate change of results:
 ``MACPH_REGEN_SNAPSHOT=1 python -m pytest tests/training/test_determinism.py`` (and say why in the commit).
-The comparison allows float32 rounding (rtol 1e-5): other CPUs may round the same sums differently.
+The comparison allows float32 rounding (rtol 1e-4, atol 2e-5): other CPUs round the same sums differently
+(the snapshot was recorded on an Intel AVX-512 host; an AMD AVX2 host differs by up to 8e-5 relative on one
+parameter in 8,392), and so does a kernel that computes the same product in another order (the oriented
+narrow matmuls of ``macph.learner.kernels``). ``test_the_snapshot_detects_a_one_percent_change`` shows that
+this tolerance still catches a change of results.
 """
 
 from __future__ import annotations
@@ -37,8 +41,11 @@ TINY = {
 }
 
 
-def _trace(preset: str, scenario: str, tmp: Path) -> np.ndarray:
-    over = dict(TINY)
+RTOL, ATOL = 1e-4, 2e-5
+
+
+def _trace(preset: str, scenario: str, tmp: Path, **extra: object) -> np.ndarray:
+    over = {**TINY, **extra}
     if not scenario.endswith("-ns"):
         over.pop("change_points")
     cfg = build_config(preset, scenario, overrides=over)
@@ -58,4 +65,12 @@ def test_results_match_the_snapshot(tmp_path: Path) -> None:
     saved = np.load(SNAPSHOT)
     assert sorted(saved.files) == sorted(traces)
     for key, trace in traces.items():
-        np.testing.assert_allclose(trace, saved[key], rtol=1e-5, atol=1e-6, err_msg=key)
+        np.testing.assert_allclose(trace, saved[key], rtol=RTOL, atol=ATOL, err_msg=key)
+
+
+def test_the_snapshot_detects_a_one_percent_change(tmp_path: Path) -> None:
+    """The tolerance is not so loose that a real change passes: a 1 % larger learning rate, three updates in,
+    is far outside it."""
+    trace = _trace("macph", "navigation", tmp_path, **{"learner.lr": 0.0101})
+    saved = np.load(SNAPSHOT)["macph/navigation"]
+    assert not np.allclose(trace, saved, rtol=RTOL, atol=ATOL)
