@@ -136,6 +136,20 @@ def _precision(scenario: str, episodes: int, window: int, table: str) -> Protoco
     )
 
 
+COMPILE_PRESETS = PRECISION_PRESETS
+"""Presets of the compiled-update equivalence study: trained with ``learner.compile=true`` on Table 2's protocol
+and seeds, compared with Table 2's eager runs."""
+
+
+def _compiled(scenario: str, episodes: int, window: int, table: str) -> Protocol:
+    jobs = tuple(
+        Job(f"{scenario}-{p}-compiled", p, scenario, episodes, {"learner.compile": True}) for p in COMPILE_PRESETS
+    )
+    return Protocol(
+        f"compile-{scenario}", f"The compiled update against eager, {scenario} ({table}'s protocol)", jobs, window
+    )
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
@@ -162,6 +176,7 @@ PROTOCOLS: dict[str, Protocol] = {
     "readings-navigation": _readings("navigation", 60_000, 40, "Table 2"),
     "readings-communication": _readings("communication", 30_000, 20, "Table 3"),
     "precision-navigation": _precision("navigation", 60_000, 40, "Table 2"),
+    "compile-navigation": _compiled("navigation", 60_000, 40, "Table 2"),
 }
 """Every reproducible target by name."""
 

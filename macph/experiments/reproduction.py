@@ -390,18 +390,20 @@ EQUIVALENCE_MARGIN = 2.0
 """bf16 counts as equivalent to fp32 only if the 95 % CI of bf16 − fp32 lies inside ±this (points) and holds 0."""
 
 
-def _precision_table(root: Path) -> list[str]:
+def _equivalence_table(root: Path, protocol: str, suffix: str, label: str, base_label: str) -> list[str]:
+    """One preset per row: the ``protocol``'s ``navigation-<preset>-<suffix>`` job against Table 2's run of the
+    preset, the difference's CI, and whether it is shown equivalent (CI within ±:data:`EQUIVALENCE_MARGIN`)."""
     lines = [
-        "| preset | bf16 [95% CI] | fp32 [95% CI] | bf16 − fp32 [95% CI] | Welch p | equivalent (CI within "
-        f"±{EQUIVALENCE_MARGIN:g}, holds 0) | command |",
+        f"| preset | {label} [95% CI] | {base_label} [95% CI] | {label} − {base_label} [95% CI] | Welch p | "
+        f"equivalent (CI within ±{EQUIVALENCE_MARGIN:g}, holds 0) | command |",
         "|---|---|---|---|---|---|---|",
     ]
     for preset in PRECISION_PRESETS:
-        job = f"navigation-{preset}-bf16"
-        path, base = root / "precision-navigation" / job, _run_dir(root, "navigation", preset)
+        job = f"navigation-{preset}-{suffix}"
+        path, base = root / protocol / job, _run_dir(root, "navigation", preset)
         ra, rb = load_finished(path), load_finished(base)
         if ra is None or rb is None:
-            make = f"macph reproduce precision-navigation --only {job} --out {root}"
+            make = f"macph reproduce {protocol} --only {job} --out {root}"
             lines.append(f"| {preset.upper()} | - | - | - | - | not run yet | `{make}` |")
             continue
         c = compare(record_scores(ra)["final"], record_scores(rb)["final"])
@@ -412,6 +414,14 @@ def _precision_table(root: Path) -> list[str]:
             f"{c.p_value:.3g} | {'yes' if ok else 'not shown'} | `macph compare {path} {base}` |"
         )
     return lines
+
+
+def _precision_table(root: Path) -> list[str]:
+    return _equivalence_table(root, "precision-navigation", "bf16", "bf16", "fp32")
+
+
+def _compile_table(root: Path) -> list[str]:
+    return _equivalence_table(root, "compile-navigation", "compiled", "compiled", "eager")
 
 
 _FIGURES = {"fig4": "Figure 4", "fig5": "Figure 5"}
@@ -575,6 +585,15 @@ def render_reproduction(
         "means (M = 40). Every reproduction stays float32 unless this says equivalent for both presets.",
         "",
         *_precision_table(root),
+        "",
+        "## The compiled update against eager (not a claim of the paper)",
+        "",
+        "`learner.compile=true` (the update under `torch.compile`, with the oriented narrow matmuls of "
+        "`macph/learner/kernels.py`) on Table 2's protocol and seeds, against Table 2's eager runs (trained "
+        "before those kernels existed); final-window means (M = 40). Only float32 rounding differs, so the two "
+        "should agree within noise; `docs/speed.md` has the per-update comparison.",
+        "",
+        *_compile_table(root),
         "",
     ]
     return "\n".join(lines)

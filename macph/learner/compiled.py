@@ -36,10 +36,24 @@ __all__ = ["UpdateFns", "cache_dir", "compiler_problem"]
 
 
 def cache_dir() -> Path:
-    """Where inductor keeps compiled kernels: ``$TORCHINDUCTOR_CACHE_DIR`` when set, else
+    """Where compiled kernels are cached: ``$TORCHINDUCTOR_CACHE_DIR`` when the user set it, else
     ``~/.cache/macph/inductor`` (persistent, unlike inductor's default under /tmp)."""
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
     env = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "macph" / "inductor"
+    if env is None or os.path.abspath(env) == os.path.abspath(default_cache_dir()):
+        return _macph_cache_dir()
+    return Path(env)
+
+
+def _use_cache_dir() -> None:
+    """Point inductor at :func:`cache_dir` (torch fills the variable with its own default the first time it
+    looks, so that value counts as not chosen by the user)."""
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(cache_dir())
+
+
+def _macph_cache_dir() -> Path:
+    return Path.home() / ".cache" / "macph" / "inductor"
 
 
 def compiler_problem(device: torch.device) -> str | None:
@@ -130,7 +144,7 @@ class UpdateFns:
             if problem is not None:
                 self.fail("setup", problem)
             else:
-                os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(cache_dir()))
+                _use_cache_dir()
         on = self.enabled and self.fallback is None
         self.critic = _Fn(self, critic_loss, "critic loss", on)
         self.actor = _Fn(self, actor_loss, "actor loss", on)

@@ -105,13 +105,20 @@ def bias_act(z: Tensor, b: Tensor, activation: str) -> Tensor:
 
 
 def mlp_forward_fast(
-    parts: Sequence[Tensor], params: Sequence[Tensor], activation: str, dtype: torch.dtype | None = None
+    parts: Sequence[Tensor],
+    params: Sequence[Tensor],
+    activation: str,
+    dtype: torch.dtype | None = None,
+    plain: bool = False,
 ) -> Tensor:
     """The forward pass of :func:`macph.learner.networks.mlp_forward` (same arguments, ``parts`` a tuple):
     whole batch with autograd, row chunks of :data:`CHUNK_ROWS` without; float32, or with ``dtype`` the
-    mixed-precision layers of :func:`mlp_forward_mixed`."""
+    mixed-precision layers of :func:`mlp_forward_mixed`; ``plain``: the layers of :func:`mlp_forward_plain`
+    (compiled regions)."""
     whole: Callable[[Sequence[Tensor], Sequence[Tensor], str], Tensor] = (
-        _mlp_forward_whole if dtype is None else functools.partial(mlp_forward_mixed, dtype=dtype)
+        functools.partial(mlp_forward_mixed, dtype=dtype)
+        if dtype is not None
+        else (mlp_forward_plain if plain else _mlp_forward_whole)
     )
     rows = parts[0].shape[1]
     if rows >= 2 * CHUNK_ROWS and not (torch.is_grad_enabled() and any(t.requires_grad for t in (*params, *parts))):
@@ -273,22 +280,43 @@ def mlp_forward_layer_norm(parts: Sequence[Tensor], params: Sequence[Tensor], ac
     return h
 
 
+class _ReluFromOutput(torch.autograd.Function):
+    """``relu(z)`` whose backward reads its output (``g · [out > 0]``) instead of a saved boolean mask. Under
+    ``torch.compile`` the default ReLU saves ``z <= 0`` as a bool tensor, and inductor's AVX2 code stores a
+    vector mask to bools one byte at a time (torch 2.13): the forward kernels became 10x slower than eager."""
+
+    @staticmethod
+    def forward(ctx, z: Tensor) -> Tensor:  # noqa: ANN001 - autograd signature
+        out = z.clamp_min(0.0)
+        ctx.save_for_backward(out)
+        return out
+
+    @staticmethod
+    def backward(ctx, g: Tensor) -> Tensor:  # noqa: ANN001
+        (out,) = ctx.saved_tensors
+        return g * torch.sign(out)  # out >= 0: sign is the 0/1 mask, as a float (no bool tensor to save)
+
+
+def _relu_compiled(z: Tensor) -> Tensor:
+    return _ReluFromOutput.apply(z) if torch.is_grad_enabled() and z.requires_grad else torch.relu(z)
+
+
 def mlp_forward_plain(parts: Sequence[Tensor], params: Sequence[Tensor], activation: str = "relu") -> Tensor:
     """The forward pass in plain out-of-place ops, for compiled regions (``torch.compile`` fuses the bias
     add and activation into the matmul's epilogue pass itself): the first layer multiplies each input part
     by its block of rows of ``W_0``, as the fast path, so the concatenated input is never built."""
-    act = {"relu": torch.relu, "tanh": torch.tanh}[activation]
+    act = _relu_compiled if activation == "relu" else torch.tanh
     W0, off = params[0], 0
     h: Tensor | None = None
     for part in parts:
-        p = torch.bmm(part, W0[:, off : off + part.shape[-1]])
+        p = matmul(part, W0[:, off : off + part.shape[-1]])
         h = p if h is None else h + p
         off += part.shape[-1]
     if h is None or off != W0.shape[1]:
         raise ValueError(f"mlp_forward: input width {off} does not match the first layer's fan_in {W0.shape[1]}")
     h = h + params[1]
     for l in range(1, len(params) // 2):
-        h = torch.bmm(act(h), params[2 * l]) + params[2 * l + 1]
+        h = matmul(act(h), params[2 * l]) + params[2 * l + 1]
     return h
 
 

@@ -23,8 +23,6 @@ from macph.learner.kernels import (
     ACTIVATIONS,
     mlp_forward_fast,
     mlp_forward_layer_norm,
-    mlp_forward_mixed,
-    mlp_forward_plain,
 )
 
 __all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators", "derived_seed"]
@@ -105,13 +103,8 @@ def mlp_forward(
     if activation not in ACTIVATIONS:
         raise ValueError(f"mlp_forward: activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
     parts = (x,) if isinstance(x, Tensor) else tuple(x)
-    if torch.compiler.is_compiling():  # plain ops: inductor fuses bias, activation and casts itself
-        if layer_norm:
-            return mlp_forward_layer_norm(parts, params, activation)
-        if matmul_dtype is not None and parts[0].shape[1] > 64:
-            return mlp_forward_mixed(parts, params, activation, matmul_dtype)
-        return mlp_forward_plain(parts, params, activation)
     if layer_norm:
         return mlp_forward_layer_norm(parts, params, activation)
     mixed = matmul_dtype is not None and parts[0].shape[1] > 64  # acting-sized inputs stay float32
-    return mlp_forward_fast(parts, params, activation, matmul_dtype if mixed else None)
+    # compiled regions take plain ops: inductor fuses bias, activation and casts itself
+    return mlp_forward_fast(parts, params, activation, matmul_dtype if mixed else None, torch.compiler.is_compiling())

@@ -467,10 +467,10 @@ RECORD_ONLY_FIELDS = ("greedy_eval_episodes", "checkpoint_every", "save_buffers"
 
 def training_identity(cfg: TrainConfig) -> dict:
     """What a run trained, as plain data: the config without :data:`RECORD_ONLY_FIELDS`,
-    ``learner.update_threads`` and the settings that the chosen switches never read (replay readings
+    ``learner.update_threads``, ``learner.compile`` and the settings that the chosen switches never read (replay readings
     under uniform replay, the recent part under prioritised replay, APSN under Gumbel exploration).
     Two configs with equal identities train the same runs (bit for bit at the same thread counts;
-    other thread counts change only floating-point rounding)."""
+    other thread counts, and the compiled update, change only floating-point rounding)."""
     data = to_dict(cfg)
     for name in RECORD_ONLY_FIELDS:
         data.pop(name, None)
@@ -482,6 +482,7 @@ def training_identity(cfg: TrainConfig) -> dict:
             data.pop(name, None)
     learner = data["learner"]
     learner.pop("update_threads", None)
+    learner.pop("compile", None)
     replay = learner["replay"]
     if replay["kind"] == "uniform":
         learner["replay"] = {"kind": "uniform", "capacity": replay["capacity"]}

@@ -53,4 +53,6 @@ def evaluation_point(trainer: Any, episode: int, bar: Any) -> None:
     if bar is not None:
         with np.errstate(all="ignore"):
             shown = float(np.nanmean(per_run)) if np.isfinite(per_run).any() else math.nan
-        bar.set_postfix(eval=f"{shown:.2f}", refresh=False)
+        fns = getattr(trainer.learner, "_fns", None)
+        extra = {"compile": f"{fns.compile_seconds:.0f}s"} if fns is not None and fns.compiled else {}
+        bar.set_postfix(eval=f"{shown:.2f}", **extra, refresh=False)

@@ -200,7 +200,9 @@ class Trainer:
 
     def _write_meta(self, status: str) -> None:
         info = getattr(self.env, "describe", lambda: None)()  # a third-party env's agents and spaces
-        self.dir.write_meta(status, vars(self.state).copy(), self.failed, self.spec, self._environment, info)
+        fns = self.learner._fns
+        update = {"compiled": fns.compiled, "compile_seconds": round(fns.compile_seconds, 2), "fallback": fns.fallback}
+        self.dir.write_meta(status, vars(self.state).copy(), self.failed, self.spec, self._environment, info, update)
 
     def checkpoint(self) -> None:
         """Write the whole training state atomically, then the records that mirror it."""

@@ -151,8 +151,17 @@ class RunDirectory:
 
     # ------------------------------------------------------------------ records
     def write_meta(
-        self, status: str, loop: dict, failed: dict[int, str], spec: Any, env_record: dict, env_info: dict | None = None
+        self,
+        status: str,
+        loop: dict,
+        failed: dict[int, str],
+        spec: Any,
+        env_record: dict,
+        env_info: dict | None = None,
+        update: dict | None = None,
     ) -> None:
+        """``update``: how the learner's update runs (compiled or eager, the compile time so far, why it fell
+        back), recorded for the speed record; it never identifies the run."""
         meta = {
             "status": status,
             **loop,
@@ -175,6 +184,7 @@ class RunDirectory:
                 "numpy": np.__version__,
                 "python": platform.python_version(),
             },
+            **({"update": update} if update is not None else {}),
             "config_digest": config_digest(self.cfg),
             "environment": env_record,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
