@@ -149,7 +149,7 @@ class BatchedWorld(KeepsViews):
       * ``Cp [dim_c, N, W]`` communication states (the last say vector; zeros when silent);
         ``comm [W, N, dim_c]`` is a view of it.
     Shared by all worlds: ``size [E]``, ``mass [N]``, ``collide [E]`` (bool), ``obstacle_active [K]``, and
-    the change kinds a phase may set (:meth:`set_dynamics`, :meth:`set_landmark_area`,
+    the change kinds a phase may set (:meth:`set_dynamics`, :meth:`set_action_map`, :meth:`set_landmark_area`,
     ``collision_penalty``): ``damping``, ``sensitivity``, ``max_speed``, ``disabled [N]`` (bool),
     ``landmark_range``, ``landmark_offset``. Their defaults are MPE's, and with them the step does exactly
     the arithmetic it did before they existed.
@@ -193,6 +193,7 @@ class BatchedWorld(KeepsViews):
         self.landmark_offset = (0.0, 0.0)
         """Centre ``(x, y)`` of the landmark square."""
         self.set_dynamics(physics.damping, 1.0, physics.sensitivity, None, (), pairs=False)
+        self.set_action_map(None)
         self.rel = np.zeros((2, E, N, W))
         self.d2 = np.zeros((E, N, W))
         self.dist = np.zeros((E, N, W))
@@ -218,6 +219,8 @@ class BatchedWorld(KeepsViews):
             self.collision_penalty = 1.0
             self.landmark_range, self.landmark_offset = 1.0, (0.0, 0.0)
             self.set_dynamics(self.physics.damping, 1.0, self.physics.sensitivity, None, (), pairs=False)
+        if "act_map" not in self.__dict__:  # pickled before action maps existed
+            self.set_action_map(None)
 
     # -- configuration (episode boundaries only) -----------------------------------------------
     def set_dynamics(
@@ -262,6 +265,20 @@ class BatchedWorld(KeepsViews):
         self._act_scale = None if (self._unit_mass and not dead.any()) else scale
         if pairs:
             self.set_pairs()
+
+    def set_action_map(self, maps: np.ndarray | None) -> None:
+        """Turn every agent's action force by its hidden map ``maps [N, 2, 2]`` (``u' = M_i u``; None = as MPE).
+        Only the force the action produces is turned, after its gain and mass: contact forces, damping and the
+        speed cap are unchanged (``Phase.action_map``)."""
+        if maps is None:
+            self.act_map = None
+            return
+        m = np.asarray(maps, dtype=np.float64)
+        if m.shape != (self.N, 2, 2):
+            raise ValueError(f"action maps must be [N={self.N}, 2, 2], got {m.shape}")
+        self.act_map = m.copy()
+        """``[N, 2, 2]``: agent i's action force is ``act_map[i] @ u`` (None: untouched)."""
+        self._map = m.transpose(1, 2, 0)[:, :, :, None].copy()  # [2, 2, N, 1]: broadcasts over worlds
 
     def set_landmark_area(self, landmark_range: float, offset: tuple[float, float]) -> None:
         """Where resets place landmarks: uniformly in ``offset +- landmark_range`` per axis."""
@@ -355,6 +372,11 @@ class BatchedWorld(KeepsViews):
             if self._act_scale is not None:
                 dv *= self._act_scale
             dv *= ph.dt
+        if self.act_map is not None:  # a phase's hidden action map turns the action's velocity change
+            d0, d1 = dv[0].copy(), dv[1]
+            M = self._map
+            dv[0] = M[0, 0] * d0 + M[0, 1] * d1
+            dv[1] = M[1, 0] * d0 + M[1, 1] * d1
         if self.P:
             # Soft contact over the precomputed pairs: |F| = c * k * softplus((d_min - d) / k),
             # along pos_a - pos_b; summed per agent through the incidence matrix.

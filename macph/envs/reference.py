@@ -219,6 +219,9 @@ class _PD(Policy):
         return (kp if self.kp is None else self.kp, kd if self.kd is None else self.kd)
 
     def _actions(self, env: VecEnv, u: np.ndarray, say: np.ndarray | None = None) -> np.ndarray:
+        maps = env.world.act_map  # a phase's hidden action map (privileged): ask for M^-1 u = M^T u
+        if maps is not None:
+            u = np.einsum("nba,wnb->wna", maps, u)
         move = force_to_action(u, action_sign(env), self.action_set)
         out = np.zeros((env.num_worlds, env.n_agents, env.act_dim), dtype=np.float32)
         out[..., :5] = move
@@ -341,12 +344,18 @@ class ScriptedCommunication(_PD):
         W, N = obs.shape[:2]
         L = env.world.L
         s_vel, s_rel, s_col, s_heard = _comm_slices(env)
+        ph = env.phase  # the hidden changes of a phase, known to this privileged reference
+        goal = _decode_colour(obs[..., s_col])  # the colour's landmark ...
+        if ph.goal_permutation is not None:  # ... under the phase's colour -> landmark map
+            goal = np.asarray(ph.goal_permutation)[goal]
+        if ph.message_permutation is not None:  # say the symbol the partner hears as the goal
+            goal = np.argsort(np.asarray(ph.message_permutation))[goal]
         say = np.zeros((W, N, env.world.dim_c))
-        np.put_along_axis(say, _decode_colour(obs[..., s_col])[..., None], 1.0, axis=-1)
+        np.put_along_axis(say, goal[..., None], 1.0, axis=-1)
         heard = obs[..., s_heard][..., :L]
         target = np.argmax(heard, axis=-1)  # [W, N]
         valid = heard.max(axis=-1) > 0.5
-        rel = obs[..., s_rel].reshape(W, N, L, 2)
+        rel = obs[..., s_rel].reshape(W, N, L, 2) - np.asarray(ph.landmark_obs_offset)  # where they really are
         delta = np.take_along_axis(rel, target[..., None, None], axis=2)[:, :, 0]
         silent = rel.mean(axis=2) if self.while_silent == "centroid" else np.zeros_like(delta)
         delta = np.where(valid[..., None], delta, silent)

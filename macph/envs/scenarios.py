@@ -66,6 +66,21 @@ class Scenario(KeepsViews):
         self._make_views()
         self.goal = np.zeros((W, N), dtype=np.int64)
         self.set_obstacle_view(world, False)
+        self.set_sensors(world, None, None, None)
+
+    def set_sensors(
+        self,
+        world: BatchedWorld,
+        landmark_offset: tuple[float, float] | None,
+        message_permutation: tuple[int, ...] | None,
+        goal_permutation: tuple[int, ...] | None,
+    ) -> None:
+        """A phase's hidden sensor changes (``Phase.landmark_obs_offset``, ``message_permutation``,
+        ``goal_permutation``); None or the identity leaves the observation exactly as MPE's."""
+        off = None if landmark_offset is None or tuple(landmark_offset) == (0.0, 0.0) else landmark_offset
+        self.landmark_obs_offset = None if off is None else np.asarray(off, dtype=np.float32).reshape(2, 1, 1, 1)
+        if message_permutation is not None or goal_permutation is not None:
+            raise ValueError(f"{self.name}: message and goal permutations are for the communication scenario")
 
     def _make_views(self) -> None:
         """(Re)create the views that alias ``F`` (pickling would turn them into copies)."""
@@ -103,6 +118,8 @@ class Scenario(KeepsViews):
         F[0:2] = world.Vp
         F[2:4] = world.Pp[:, : world.N]
         self._F_rel[...] = world.rel
+        if self.landmark_obs_offset is not None:  # landmarks observed where they are not
+            self._F_rel[:, world.N : world.N + world.L] += self.landmark_obs_offset
         self._fill_extra(world)
         rows = self._F_flat[self.obs_index]  # [N * obs_dim, W], contiguous rows
         return np.ascontiguousarray(rows.T).reshape(world.W, world.N, self.obs_dim)
@@ -223,19 +240,47 @@ class Communication(Scenario):
         self._worlds = np.arange(world.W)[:, None]
         c0 = self.r_extra + 3
         self._F_comm = self.F[c0 : c0 + self.dim_c]
+        self._heard_from: np.ndarray | None = None
+        self._colour_of = np.arange(self.n_landmarks)
+
+    def set_sensors(
+        self,
+        world: BatchedWorld,
+        landmark_offset: tuple[float, float] | None,
+        message_permutation: tuple[int, ...] | None,
+        goal_permutation: tuple[int, ...] | None,
+    ) -> None:
+        super().set_sensors(world, landmark_offset, None, None)
+        for name, perm, n in (
+            ("message_permutation", message_permutation, self.dim_c),
+            ("goal_permutation", goal_permutation, self.n_landmarks),
+        ):
+            if perm is not None and len(perm) != n:
+                raise ValueError(f"{name} must permute the {n} {name.split('_')[0]} slots, got {list(perm)}")
+        identity = message_permutation is None or list(message_permutation) == list(range(self.dim_c))
+        # heard[p[s]] = said[s]  <=>  heard[k] = said[p^-1[k]]
+        self._heard_from = None if identity else np.argsort(np.asarray(message_permutation))
+        # colour c names landmark p[c]: the goal landmark g is shown as the colour p^-1[g]
+        gp = np.arange(self.n_landmarks) if goal_permutation is None else np.asarray(goal_permutation)
+        self._colour_of = np.argsort(gp)
+        self.F[self.r_extra : self.r_extra + 3] = LANDMARK_COLORS[self._colour_of[self.goal]].T
 
     def set_goals(self, world: BatchedWorld, goal: np.ndarray) -> None:
-        """Set ``goal [W, N]`` (landmark index agent i's partner must reach) and the colour features."""
+        """Set ``goal [W, N]`` (landmark index agent i's partner must reach) and the colour features (the colour
+        that names the goal: :data:`LANDMARK_COLORS` of the goal, or of the phase's ``goal_permutation``)."""
         self.goal[...] = goal
         self._goal_flat = self._goal_base + world.N * self.goal
-        self.F[self.r_extra : self.r_extra + 3] = LANDMARK_COLORS[self.goal].T  # [3, N, W]
+        self.F[self.r_extra : self.r_extra + 3] = LANDMARK_COLORS[self._colour_of[self.goal]].T  # [3, N, W]
 
     def reset(self, world: BatchedWorld, rng: CounterRNG) -> None:
         self.set_goals(world, rng.integers(world.L, world.N))
         self._place(world, rng)
 
     def _fill_extra(self, world: BatchedWorld) -> None:
-        self._F_comm[...] = world.Cp[:, self.partner]
+        if self._heard_from is None:
+            self._F_comm[...] = world.Cp[:, self.partner]
+        else:  # a phase's hidden message permutation
+            self._F_comm[...] = world.Cp[self._heard_from][:, self.partner]
 
     def reward(self, world: BatchedWorld, convention: str, local_ratio: float) -> np.ndarray:
         # d2[w, i] = ||partner(i) - goal landmark of i||^2: the distance agent i is rewarded on.

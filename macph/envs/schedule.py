@@ -14,7 +14,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Phase", "Schedule", "paper_schedule", "OBSTACLE_AREA"]
+__all__ = ["ACTION_MAPS", "Phase", "Schedule", "paper_schedule", "OBSTACLE_AREA"]
+
+ACTION_MAPS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "identity": ((1.0, 0.0), (0.0, 1.0)),
+    "rot90": ((0.0, -1.0), (1.0, 0.0)),
+    "rot180": ((-1.0, 0.0), (0.0, -1.0)),
+    "rot270": ((0.0, 1.0), (-1.0, 0.0)),
+    "mirror_x": ((-1.0, 0.0), (0.0, 1.0)),
+    "mirror_y": ((1.0, 0.0), (0.0, -1.0)),
+}
+"""``Phase.action_map`` names -> the 2x2 matrix M applied to an agent's action force ``u`` (column vector:
+``u' = M u``): counter-clockwise rotations by 90, 180 and 270 degrees, and mirrors that flip the x or the y
+component."""
 
 OBSTACLE_AREA = 0.9
 """Obstacle centres are drawn uniformly inside ``[-OBSTACLE_AREA, OBSTACLE_AREA]^2`` (as MPE's simple_tag)."""
@@ -77,6 +89,25 @@ class Phase:
     """Change kind, actuators: agents (indices) whose actions have no effect in this phase: no action force
     (damping and contact forces still act on them) and no message (a speaker's comm state stays 0). They
     still observe and are rewarded as usual."""
+    action_map: str | tuple[str, ...] = "identity"
+    """Change kind, actuators: the force an agent's move action produces is turned by a hidden map, one name
+    for every agent or one per agent: ``identity``, ``rot90`` / ``rot180`` / ``rot270`` (counter-clockwise),
+    ``mirror_x`` / ``mirror_y`` (flip that component). The action that pushed right now pushes where the map
+    sends right (``rot90``: up); the size of the force, contact forces, observations and rewards are unchanged."""
+    landmark_obs_offset: tuple[float, float] = (0.0, 0.0)
+    """Change kind, sensors: every agent observes every landmark displaced by this hidden ``(dx, dy)`` from where
+    it is (the relative landmark positions in the observation gain the offset); the landmarks themselves, the
+    rewards (true distances) and everything else observed are unchanged. A stale policy drives confidently to
+    the wrong place."""
+    message_permutation: tuple[int, ...] | None = None
+    """Change kind, communication channel (communication only): the listener hears symbol ``p[s]`` when its
+    partner says ``s`` (a permutation of the ``dim_c`` = 10 say slots, ``heard[p[s]] = said[s]``), for both
+    agents; what is said, the rewards and the rest of the observation are unchanged. None = heard as said."""
+    goal_permutation: tuple[int, ...] | None = None
+    """Change kind, goals (communication only): the colour → landmark map is permuted, colour ``c`` now names
+    landmark ``p[c]`` (a permutation of the 3 landmarks): an agent whose partner must reach landmark ``g`` sees
+    the colour ``c`` with ``p[c] = g``. Goals are drawn, rewarded and placed as before; only the colour that
+    names them changes. None = colour c names landmark c."""
 
     def __post_init__(self) -> None:
         if isinstance(self.n_obstacles, bool) or not isinstance(self.n_obstacles, (int, np.integer)):
@@ -128,6 +159,39 @@ class Phase:
         if len(set(int(i) for i in disabled)) != len(disabled):
             raise _bad("Phase.disabled_agents", disabled, "must not name an agent twice")
         object.__setattr__(self, "disabled_agents", tuple(sorted(int(i) for i in disabled)))
+        amap = self.action_map
+        names = [amap] if isinstance(amap, str) else amap
+        if (
+            isinstance(names, (bytes, dict))
+            or not isinstance(names, (tuple, list))
+            or not names
+            or not all(isinstance(n, str) and n in ACTION_MAPS for n in names)
+        ):
+            raise _bad(
+                "Phase.action_map", amap, f"must be one of {', '.join(ACTION_MAPS)} or a list of them, one per agent"
+            )
+        object.__setattr__(self, "action_map", amap if isinstance(amap, str) else tuple(names))
+        off = self.landmark_obs_offset
+        if (
+            isinstance(off, (str, bytes))
+            or not isinstance(off, (tuple, list, np.ndarray))
+            or len(off) != 2
+            or not all(_is_number(v) and math.isfinite(v) for v in off)
+        ):
+            raise _bad("Phase.landmark_obs_offset", off, "must be a pair (dx, dy) of finite numbers")
+        object.__setattr__(self, "landmark_obs_offset", (float(off[0]), float(off[1])))
+        for name in ("message_permutation", "goal_permutation"):
+            perm = getattr(self, name)
+            if perm is None:
+                continue
+            if (
+                isinstance(perm, (str, bytes))
+                or not isinstance(perm, (tuple, list, np.ndarray))
+                or not all(not isinstance(i, (bool, np.bool_)) and isinstance(i, (int, np.integer)) for i in perm)
+                or sorted(int(i) for i in perm) != list(range(len(perm)))
+            ):
+                raise _bad(f"Phase.{name}", perm, "must be a permutation of 0..n-1 (a list of distinct ints) or None")
+            object.__setattr__(self, name, tuple(int(i) for i in perm))
         if self.positions is not None:
             try:
                 arr = np.asarray(self.positions, dtype=np.float64).reshape(-1, 2)
@@ -159,7 +223,21 @@ class Phase:
             "landmark_offset": list(self.landmark_offset),
             "collision_penalty": float(self.collision_penalty),
             "disabled_agents": list(self.disabled_agents),
+            "action_map": self.action_map if isinstance(self.action_map, str) else list(self.action_map),
+            "landmark_obs_offset": list(self.landmark_obs_offset),
+            "message_permutation": None if self.message_permutation is None else list(self.message_permutation),
+            "goal_permutation": None if self.goal_permutation is None else list(self.goal_permutation),
         }
+
+    def action_matrices(self, n_agents: int) -> np.ndarray | None:
+        """The per-agent maps ``M [n_agents, 2, 2]`` of ``action_map`` (``u' = M u``), or None when every agent's is
+        the identity."""
+        names = [self.action_map] * n_agents if isinstance(self.action_map, str) else list(self.action_map)
+        if len(names) != n_agents:
+            raise ValueError(f"action_map gives {len(names)} per-agent maps for {n_agents} agents")
+        if all(n == "identity" for n in names):
+            return None
+        return np.asarray([ACTION_MAPS[n] for n in names], dtype=np.float64)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Phase:
@@ -171,7 +249,10 @@ class Phase:
         d = dict(d)
         if d.get("positions") is not None:
             d["positions"] = tuple(tuple(p) for p in d["positions"])
-        for name in ("landmark_offset", "disabled_agents"):
+        for name in ("landmark_offset", "disabled_agents", "action_map", "landmark_obs_offset"):
+            if isinstance(d.get(name), list):
+                d[name] = tuple(d[name])
+        for name in ("message_permutation", "goal_permutation"):
             if isinstance(d.get(name), list):
                 d[name] = tuple(d[name])
         return cls(**d)

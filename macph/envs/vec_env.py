@@ -8,7 +8,7 @@ import numpy as np
 
 from ..spec import EnvSpec
 from .core import CONVENTIONS, BatchedWorld, CounterRNG, PhysicsConfig
-from .scenarios import SCENARIOS, Scenario
+from .scenarios import SCENARIOS, Communication, Scenario
 from .schedule import Phase, Schedule, paper_schedule
 
 __all__ = ["SCENARIO_NAMES", "WorldState", "VecEnv", "check_phases", "make_vec_env", "original_view"]
@@ -125,6 +125,8 @@ class VecEnv:
         w.collision_penalty = float(ph.collision_penalty)
         w.set_dynamics(ph.damping, ph.mass, ph.accel, ph.max_speed, ph.disabled_agents, pairs=False)
         w.set_landmark_area(ph.landmark_range, ph.landmark_offset)
+        w.set_action_map(ph.action_matrices(w.N))
+        self.scenario.set_sensors(w, ph.landmark_obs_offset, ph.message_permutation, ph.goal_permutation)
         pos = self.schedule.obstacle_positions(k) if ph.n_obstacles else np.zeros((0, 2))
         w.set_obstacles(pos, ph.radius, ph.contact_penalty, ph.obstacles_push_all)
         self.scenario.set_obstacle_view(self.world, ph.visible)
@@ -240,6 +242,10 @@ class VecEnv:
         return obs, self.scenario.reward(self.world, self.convention, self.local_ratio)
 
 
+_SENSOR_SCENARIOS = (Communication,)
+"""Scenarios with messages and goal colours (the ones ``message_permutation`` and ``goal_permutation`` change)."""
+
+
 def check_phases(phases: tuple[Phase, ...] | list[Phase], scenario: Scenario) -> None:
     """Refuse phases that do not fit ``scenario``: a disabled agent it does not have, per-agent masses for
     another number of agents, or a collision penalty for agents that never collide (communication), which
@@ -256,6 +262,24 @@ def check_phases(phases: tuple[Phase, ...] | list[Phase], scenario: Scenario) ->
                 f"phase {k}: disabled_agents {list(ph.disabled_agents)} names agent(s) {bad}, but "
                 f"{scenario.name} has {scenario.n_agents} agents (0..{scenario.n_agents - 1})"
             )
+        if not isinstance(ph.action_map, str) and len(ph.action_map) != scenario.n_agents:
+            raise ValueError(
+                f"phase {k}: action_map gives {len(ph.action_map)} per-agent maps, but {scenario.name} has "
+                f"{scenario.n_agents} agents"
+            )
+        for name, size, what in (
+            ("message_permutation", getattr(scenario, "dim_c", 0), "say slots"),
+            ("goal_permutation", scenario.n_landmarks, "landmarks"),
+        ):
+            perm = getattr(ph, name)
+            if perm is None:
+                continue
+            if scenario.silent or not isinstance(scenario, _SENSOR_SCENARIOS):
+                raise ValueError(
+                    f"phase {k}: {name} is for the communication scenario, {scenario.name} has no messages or goal colours"
+                )
+            if len(perm) != size:
+                raise ValueError(f"phase {k}: {name} must permute the {size} {what}, got {list(perm)}")
         if ph.collision_penalty != 1.0 and not scenario.agents_collide:
             raise ValueError(
                 f"phase {k}: collision_penalty={ph.collision_penalty} would change nothing: "
