@@ -65,7 +65,7 @@ def test_an_action_map_leaves_contact_forces_alone() -> None:
 
 
 def test_action_maps_are_the_rotations_and_mirrors_they_are_named() -> None:
-    for name, m in ACTION_MAPS.items():
+    for m in ACTION_MAPS.values():
         M = np.asarray(m)
         np.testing.assert_array_equal(M @ M.T, np.eye(2))  # orthogonal: the scripted policy inverts by M^T
     np.testing.assert_array_equal(np.asarray(ACTION_MAPS["rot90"]) @ [1, 0], [0, 1])

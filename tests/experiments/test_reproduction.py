@@ -116,7 +116,9 @@ def test_precision_rows(tmp_path: Path) -> None:
         write_record(root / "precision-navigation" / f"navigation-{job}-bf16", cfg, rec.returns - (-60.0) + level)
     text = write_reproduction(tmp_path / "R.md", root).read_text()
     precision, compiled = text.split("## The compiled update against eager")
-    rows = {line.split(" | ")[0]: line for line in precision.splitlines() if line.startswith(("| MADDPG |", "| MACPH |"))}
+    rows = {
+        line.split(" | ")[0]: line for line in precision.splitlines() if line.startswith(("| MADDPG |", "| MACPH |"))
+    }
     assert compiled.count("| not run yet |") == 2  # no compiled runs: both rows say so, with their command
     assert "macph reproduce compile-navigation --only navigation-macph-compiled" in compiled
     # an unpaired bootstrap: equal runs still give a CI of about ±1.5 (the spread of 5 runs), inside ±2
