@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from macph.envs.schedule import PAPER_CHANGE_POINTS
+from macph.envs.suite import SUITE_CHANGE_POINTS, SUITE_EPISODES, change_kind, suite_phases
 
 ABLATIONS = ("maddpg", "mac", "map", "mah", "macph")
 """Table 2/3 presets: MADDPG, its three single-mechanism ablations, MACPH."""
@@ -150,6 +151,41 @@ def _compiled(scenario: str, episodes: int, window: int, table: str) -> Protocol
     )
 
 
+STUDY_KINDS = {"navigation": ("rot180", "offset"), "communication": ("rot180", "rot90_one")}
+"""The change kinds of the adaptation study, pre-registered in docs/readings.md ("The adaptation study"): per
+scenario the suite kind with the largest ρ, and the largest-ρ kind that changes something else (sensors
+instead of every actuator, or one agent instead of all)."""
+SUITE_PRESETS = ("maddpg", "macph", "mah")
+"""The paper's methods in the adaptation study (the mechanisms of docs/readings.md join them as switches)."""
+SUITE_WINDOW = 10
+"""M for a suite job's per-stage final windows: the last 10 evaluation points (5,000 episodes) of each stage."""
+
+
+def suite_job(scenario: str, kind: str, preset: str, label: str | None = None, overrides: dict | None = None) -> Job:
+    """One suite job: ``preset`` on ``scenario``'s suite schedule for ``kind`` (the paper's world, the changed
+    world, the paper's world), the update compiled (docs/speed.md)."""
+    k = change_kind(scenario, kind)
+    over = {"phases": suite_phases(k), "learner.compile": True, **(overrides or {})}
+    return Job(
+        f"{scenario}-{kind}-{label or preset}",
+        preset,
+        f"{scenario}-ns",
+        SUITE_EPISODES[scenario],
+        over,
+        change_points=SUITE_CHANGE_POINTS[scenario],
+    )
+
+
+def _suite(scenario: str) -> Protocol:
+    jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
+    return Protocol(
+        f"suite-{scenario}",
+        f"Adaptation to changes that break a stale policy, {scenario} (docs/suite.md)",
+        jobs,
+        SUITE_WINDOW,
+    )
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "table2": _table("table2", "Ablations, navigation (Table 2, Figure 6)", "navigation", 60_000, 40, ABLATIONS),
     "table3": _table("table3", "Ablations, communication (Table 3, Figure 7)", "communication", 30_000, 20, ABLATIONS),
@@ -177,6 +213,8 @@ PROTOCOLS: dict[str, Protocol] = {
     "readings-communication": _readings("communication", 30_000, 20, "Table 3"),
     "precision-navigation": _precision("navigation", 60_000, 40, "Table 2"),
     "compile-navigation": _compiled("navigation", 60_000, 40, "Table 2"),
+    "suite-navigation": _suite("navigation"),
+    "suite-communication": _suite("communication"),
 }
 """Every reproducible target by name."""
 

@@ -245,11 +245,22 @@ def world_label(rec: RunRecord) -> str:
     defaults = to_dict(TrainConfig())
     name = str(rec.config.get("env") or rec.scenario)
     diff = [
-        f"{k}={_compact(rec.config[k])}"
+        f"{k}={_compact(_phase_diffs(rec.config[k]) if k == 'phases' else rec.config[k])}"
         for k in WORLD_KEYS
         if k != "env" and k in rec.config and rec.config[k] != defaults.get(k) and rec.config[k] not in (None, {}, [])
     ]
     return f"{name} [{', '.join(diff)}]" if diff else name
+
+
+def _phase_diffs(phases: Any) -> Any:
+    """Recorded phases (every field of every phase) as only what each phase changes from the paper's world,
+    e.g. ``[{}, {"action_map": "rot180"}, {}]``."""
+    from macph.envs.schedule import Phase
+
+    if not isinstance(phases, (list, tuple)):
+        return phases
+    base = Phase().to_dict()
+    return [{k: v for k, v in p.items() if base.get(k) != v} if isinstance(p, dict) else p for p in phases]
 
 
 def _compact(value: Any) -> str:
@@ -1062,7 +1073,14 @@ def _team_section(scenario: str, rows: Sequence[TeamRow]) -> list[str]:
 
 
 def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
+    """A file-name part for ``text``: its letters, digits, ``.`` and ``-``, the rest as ``_``; a long one is cut
+    and keeps a short hash of the whole, so that different long labels stay different."""
+    import hashlib
+
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
+    if len(slug) <= 80:
+        return slug
+    return f"{slug[:64]}_{hashlib.sha256(text.encode()).hexdigest()[:10]}"
 
 
 def render_markdown(
