@@ -66,6 +66,8 @@ __all__ = [
     "measure",
     "load_references",
     "references_path",
+    "measure_suite",
+    "reference_levels",
     "TUNING_SEED",
     "EVALUATION_SEED",
     "mean_ci",
@@ -569,6 +571,64 @@ def measure(
     return rows
 
 
+SUITE_REFERENCES_FILE = "results/references/suite.json"
+"""The reference returns of every change kind's changed world (:func:`measure_suite`)."""
+
+
+def measure_suite(episodes: int = EVALUATION_EPISODES, seed: int = EVALUATION_SEED) -> list[dict[str, Any]]:
+    """The scripted (told the hidden change), random and no-op policies in the changed world of every change
+    kind of :data:`macph.envs.suite.CHANGE_KINDS`, ``mpe`` convention: one row per (kind, policy), with the
+    kind's phase (its fields) so that reports can find it by content (:func:`reference_levels`)."""
+    from .schedule import Phase, Schedule
+    from .suite import CHANGE_KINDS
+
+    rows = []
+    for (scenario, name), kind in CHANGE_KINDS.items():
+        phase = kind.as_phase()
+        for variant, policy in _policies(scenario, seed):
+            if variant != "default":
+                continue
+            r = evaluate(policy, scenario, episodes, seed, schedule=Schedule.stationary(phase))
+            r.pop("returns")
+            rows.append({"kind": name, **r, "scenario": scenario, "phase_fields": phase.to_dict(), "variant": variant})
+        assert Phase.from_dict(rows[-1]["phase_fields"]) == phase
+    return rows
+
+
+def reference_levels(scenario: str, phase: Any, convention: str = "mpe") -> dict[str, dict[str, Any]]:
+    """The measured reference rows ``{policy: row}`` (``scripted``, ``random``, ``noop``, and ``oracle`` where
+    measured) of the world a :class:`~macph.envs.schedule.Phase` describes, found by its content: the paper's
+    world in ``references.json``; the paper's obstacles (two hidden obstacles at the schedule's positions) as
+    its ``-ns`` phase 1; any other world among the change kinds of ``suite.json`` (``mpe`` only). ``{}`` when
+    the world was not measured."""
+    from .schedule import Phase
+
+    base = scenario.removesuffix("-ns")
+    ph = phase if isinstance(phase, Phase) else Phase.from_dict(dict(phase))
+    plain = Phase().to_dict()
+    changed = {k for k, v in ph.to_dict().items() if plain.get(k) != v}
+    try:
+        refs = load_references()
+    except (OSError, ValueError, KeyError):
+        refs = {}
+    if not changed:
+        return {pol: r for (sc, k, pol, conv), r in refs.items() if sc == base and k == 0 and conv == convention}
+    if changed == {"n_obstacles"} and ph.n_obstacles == 2:
+        return {
+            pol: r for (sc, k, pol, conv), r in refs.items() if sc == f"{base}-ns" and k == 1 and conv == convention
+        }
+    if convention != "mpe":
+        return {}
+    import json
+
+    candidates = [Path(__file__).resolve().parents[2] / SUITE_REFERENCES_FILE, Path.cwd() / SUITE_REFERENCES_FILE]
+    path = next((c for c in candidates if c.is_file()), None)
+    if path is None:
+        return {}
+    rows = json.loads(path.read_text())["rows"]
+    return {r["policy"]: r for r in rows if r["scenario"] == base and Phase.from_dict(r["phase_fields"]) == ph}
+
+
 REFERENCES_FILE = "results/references/references.json"
 """Where the measured reference returns live, relative to the repository (or the working directory)."""
 
@@ -605,7 +665,26 @@ def _main(argv: list[str] | None = None) -> int:
     m = sub.add_parser("measure", help="measure every reference policy on the evaluation seed set")
     m.add_argument("--out", default=None, help="write the JSON here (default: print)")
     m.add_argument("--episodes", type=int, default=EVALUATION_EPISODES)
+    ms = sub.add_parser("measure-suite", help="the same in the changed world of every change kind (suite.json)")
+    ms.add_argument("--out", default=None, help="write the JSON here (default: print)")
+    ms.add_argument("--episodes", type=int, default=EVALUATION_EPISODES)
     a = ap.parse_args(argv)
+    if a.cmd == "measure-suite":
+        doc = {
+            "about": "team return per episode of the reference policies in the changed world of every change kind "
+            "(macph.envs.suite.CHANGE_KINDS), mpe convention; the scripted policy is told the hidden change; "
+            "ci = 95% Student-t interval of the mean",
+            "command": "python -m macph.envs.reference measure-suite --out results/references/suite.json",
+            "evaluation_seed": EVALUATION_SEED,
+            "evaluation_episodes": a.episodes,
+            "rows": measure_suite(a.episodes),
+        }
+        text = json.dumps(doc, indent=1)
+        if a.out:
+            Path(a.out).write_text(text + "\n")
+        else:
+            print(text)
+        return 0
     if a.cmd == "tune":
         res = tune_gains(a.scenario, action_set=a.action_set, convention=a.convention)
         print(

@@ -437,6 +437,69 @@ def _slug(text: str) -> str:
     return f"{slug[:64]}_{hashlib.sha256(text.encode()).hexdigest()[:10]}"
 
 
+def _adaptation_section(groups: Sequence[Group]) -> list[str]:
+    """Per group and change point: the adaptation metrics of :mod:`macph.experiments.adaptation`."""
+    from macph.experiments.adaptation import record_adaptation
+
+    def vci(iv: Interval | None) -> str:
+        return "-" if iv is None else f"{iv.value:.2f} {_iv(iv)}"
+
+    body, sizes = [], set()
+    for g in groups:
+        got = record_adaptation(g.records[0], g.returns) if g.change_points else None
+        if got is None:
+            continue
+        for i, ch in enumerate(got.changes):
+            sizes.add((ch.window, ch.ma_window))
+            refs = "-" if ch.ref is None else f"{ch.ref:.2f} / {ch.rand:.2f}"
+            drop = vci(ch.drop) + (f" ({ch.drop_runs} runs)" if ch.drop is not None and ch.drop_runs < g.runs else "")
+            body.append(
+                [
+                    g.algorithm if i == 0 else "",
+                    _ep(ch.change),
+                    ch.into,
+                    refs,
+                    vci(ch.pre_level),
+                    vci(ch.auc),
+                    f"{vci(ch.recovery.time)} ({ch.recovery.recovered}/{ch.recovery.runs})",
+                    drop,
+                    vci(got.regret) if i == 0 else "",
+                    str(g.runs) if i == 0 else "",
+                ]
+            )
+    if not body:
+        return []
+    W = ", ".join(f"{a:,}" for a in sorted({a for a, _ in sizes}))
+    w = ", ".join(f"{b:,}" for b in sorted({b for _, b in sizes}))
+    return [
+        '### Adaptation after each change (docs/readings.md, "The change suite")',
+        "",
+        f"AUC: the mean over the W = {W} episodes after the change of (R − R_rand) / (R_ref − R_rand) with the new "
+        "world's scripted and random levels (1 = the reference, 0 = random). Recovery: episodes until the "
+        f"moving average (w = {w}) of the new phase regains the pre-change level (the mean of the last 10 % of the "
+        "previous phase), censored at the phase length + 1; (recovered/runs). Drop: (pre − min of that moving "
+        "average over W) / (pre − R_rand). Regret: dynamic regret, the mean over the run of "
+        "(R_ref − R) / (R_ref − R_rand) per phase (0 = the reference throughout, 1 = random). 95 % CIs over runs.",
+        "",
+        *_table(
+            [
+                "Algorithm",
+                "Change",
+                "Into",
+                "R_ref / R_rand",
+                "Pre-change level",
+                "AUC",
+                "Recovery (recovered/runs)",
+                "Drop",
+                "Regret",
+                "Runs",
+            ],
+            body,
+        ),
+        "",
+    ]
+
+
 def render_markdown(
     groups: Sequence[Group],
     images: dict[str, str] | None = None,
@@ -455,6 +518,7 @@ def render_markdown(
     for sc in _scenarios(groups):
         if any(g.change_points for g in groups if g.scenario == sc and _role(g) == "table"):
             lines += _nonstationary_section(sc, nonstationary_rows(groups, sc, fractions))
+            lines += _adaptation_section([g for g in _order(groups) if g.scenario == sc and _role(g) == "table"])
         else:
             lines += _standard_section(sc, standard_rows(groups, sc))
         lines += _team_section(sc, team_rows(groups, sc))
