@@ -66,6 +66,9 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
         # the original starts learning after batch_size * 25 transitions; shrink it with the
         # protocol so a quick look still learns, but never below one batch
         over["learning_starts"] = max(1024, round(1024 * 25 * scale))
+        # compiling the update takes about a minute the first time: it pays for a long job, not for a
+        # quick look, so a shrunk job runs eager (the same arithmetic up to float32 rounding)
+        over.pop("learner.compile", None)
     return over
 
 
