@@ -22,10 +22,13 @@ import numpy as np
 
 from macph.experiments.records import RunRecord
 from macph.metrics.adaptation import (
+    AUC_WINDOW,
+    MA_WINDOW,
     ChangeMetrics,
     adaptation_metrics,
     dynamic_regret,
     summarize_recovery,
+    windows,
 )
 from macph.metrics.adaptation import RecoverySummary as RecoverySummary
 from macph.metrics.intervals import Interval, interval
@@ -40,17 +43,6 @@ __all__ = [
     "record_adaptation",
     "windows",
 ]
-
-AUC_WINDOW = 5_000
-"""W at scale 1: episodes after a change over which the AUC and the drop are read."""
-MA_WINDOW = 500
-"""w at scale 1: the moving average of the recovery time and the drop (the evaluation cadence)."""
-
-
-def windows(phase_length: int) -> tuple[int, int]:
-    """``(W, w)`` for a new phase of ``phase_length`` episodes (module docstring)."""
-    W = max(1, min(AUC_WINDOW, phase_length // 2))
-    return W, max(1, min(MA_WINDOW, W // 10))
 
 
 @dataclass(frozen=True)

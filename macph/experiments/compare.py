@@ -19,9 +19,18 @@ from macph.buffers.config import PER_RUN_FIELDS
 from macph.experiments import paper
 from macph.experiments.records import RunRecord, load_record, merge_runs, split_per_run
 from macph.metrics import eval_points, stage_bounds
-from macph.metrics.intervals import Comparison, compare
+from macph.metrics.intervals import Comparison, Interval, compare, verdict
 
-__all__ = ["run_scores", "record_scores", "load_scores", "load_pooled_scores", "compare_scores", "format_comparison"]
+__all__ = [
+    "LOWER_IS_BETTER",
+    "adaptation_scores",
+    "run_scores",
+    "record_scores",
+    "load_scores",
+    "load_pooled_scores",
+    "compare_scores",
+    "format_comparison",
+]
 
 
 def run_scores(
@@ -51,6 +60,34 @@ def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.nda
     return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
 
 
+LOWER_IS_BETTER = " (lower is better)"
+"""The suffix of a score's name whose smaller values are the better ones (the adaptation metrics but the AUC)."""
+
+
+def adaptation_scores(rec: RunRecord) -> dict[str, np.ndarray]:
+    """Per-run adaptation scores of a non-stationary record of a built-in scenario (``{}`` otherwise): per
+    change point the post-change AUC, the recovery time (censored runs at the phase length + 1) and the drop
+    depth, and the dynamic regret (:mod:`macph.experiments.adaptation`). Only metrics every run has."""
+    from macph.experiments.adaptation import record_adaptation
+
+    got = record_adaptation(rec)
+    if got is None:
+        return {}
+    out: dict[str, np.ndarray] = {}
+    for k, ch in enumerate(got.changes):
+        at = f"change {k + 1} (episode {ch.change:,})"
+        if ch.metrics is not None:
+            out[f"AUC after {at}"] = np.asarray(ch.metrics.auc, dtype=np.float64)
+            if np.all(np.isfinite(ch.metrics.drop_depth)):
+                out[f"drop after {at}{LOWER_IS_BETTER}"] = np.asarray(ch.metrics.drop_depth, dtype=np.float64)
+            out[f"recovery episodes after {at}{LOWER_IS_BETTER}"] = np.asarray(
+                ch.metrics.recovery_time, dtype=np.float64
+            )
+    if got.regret_per_run is not None:
+        out[f"dynamic regret{LOWER_IS_BETTER}"] = np.asarray(got.regret_per_run, dtype=np.float64)
+    return out
+
+
 def _single(run_dir: str | Path) -> RunRecord:
     rec = load_record(run_dir)
     parts = split_per_run(rec)
@@ -64,7 +101,7 @@ def _single(run_dir: str | Path) -> RunRecord:
 
 def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunRecord, dict[str, np.ndarray]]:
     rec = _single(run_dir)
-    return rec, record_scores(rec, window)
+    return rec, {**record_scores(rec, window), **adaptation_scores(rec)}
 
 
 def load_pooled_scores(
@@ -76,13 +113,19 @@ def load_pooled_scores(
     if len(run_dirs) == 1:
         return load_scores(run_dirs[0], window)
     rec = merge_runs([_single(d) for d in run_dirs])
-    return rec, record_scores(rec, window)
+    return rec, {**record_scores(rec, window), **adaptation_scores(rec)}
 
 
 def compare_scores(a: dict[str, np.ndarray], b: dict[str, np.ndarray], reps: int = 2000) -> dict[str, Comparison]:
     """One :class:`~macph.metrics.intervals.Comparison` per score both sides have."""
     if set(a) != set(b):
-        raise ValueError(f"the runs have different scores ({sorted(a)} against {sorted(b)}): not the same protocol")
+        common = [k for k in a if k in b]
+        only = sorted(set(a) ^ set(b))
+        # adaptation scores can be missing on one side (a drop depth needs every run above random before
+        # the change); the protocol's scores cannot
+        if not common or any(not (LOWER_IS_BETTER in k or k.startswith("AUC")) for k in only):
+            raise ValueError(f"the runs have different scores ({sorted(a)} against {sorted(b)}): not the same protocol")
+        return {k: compare(a[k], b[k], reps=reps) for k in common}
     return {k: compare(a[k], b[k], reps=reps) for k in a}
 
 
@@ -92,12 +135,16 @@ def format_comparison(name_a: str, name_b: str, result: dict[str, Comparison]) -
         f"A = {name_a}",
         f"B = {name_b}",
         "",
-        "| score | A mean [95% CI] | B mean [95% CI] | A − B [95% CI] | Welch p | P(A > B) | A above B |",
+        "| score | A mean [95% CI] | B mean [95% CI] | A − B [95% CI] | Welch p | P(A > B) | A better than B |",
         "|---|---|---|---|---|---|---|",
     ]
     for k, c in result.items():
+        better = c.verdict
+        if k.endswith(LOWER_IS_BETTER):  # A is better where A − B lies below 0
+            d = c.difference
+            better = verdict(Interval(-d.value, -d.high, -d.low), min(len(c.scores_a), len(c.scores_b)))
         lines.append(
-            f"| {k} | {c.a} | {c.b} | {c.difference} | {c.p_value:.3g} | {c.prob_improvement.value:.2f} | {c.verdict} |"
+            f"| {k} | {c.a} | {c.b} | {c.difference} | {c.p_value:.3g} | {c.prob_improvement.value:.2f} | {better} |"
         )
     lines += ["", "CIs: stratified bootstrap over runs (rliable), 2,000 resamples; p: Welch's two-sided t-test."]
     return "\n".join(lines)

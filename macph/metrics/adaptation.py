@@ -1,7 +1,7 @@
 """Adaptation metrics per change point: post-change AUC, recovery time, drop depth, dynamic regret.
 
-These are the metrics of ``/work/shared/reference/adaptation_literature.md`` section "(3) Metrics",
-computed per run so that a report can put a 95 % CI over runs on each (:func:`summarize`, built on
+These are the adaptation metrics of ``docs/readings.md`` ("The change suite"; sources in
+``docs/suite.md``), computed per run so that a report can put a 95 % CI over runs on each (:func:`summarize`, built on
 :mod:`macph.metrics.intervals`).
 
 Layouts and conventions (shared by every function here):
@@ -41,6 +41,9 @@ from macph.metrics.intervals import REPS, Interval, interval
 from macph.metrics.stages import stage_bounds
 
 __all__ = [
+    "AUC_WINDOW",
+    "MA_WINDOW",
+    "windows",
     "ChangeMetrics",
     "ChangeSummary",
     "RecoverySummary",
@@ -121,6 +124,21 @@ def _fits(window: int, what: str, c: int, stop: int, episodes: int) -> None:
 
 # --------------------------------------------------------------------------------------------------
 # building blocks
+
+
+AUC_WINDOW = 5_000
+"""W at scale 1 (docs/readings.md, "The change suite"): episodes after a change over which the AUC and the drop
+are read."""
+MA_WINDOW = 500
+"""w at scale 1: the moving average of the recovery time and the drop (the evaluation cadence)."""
+
+
+def windows(phase_length: int) -> tuple[int, int]:
+    """``(W, w)`` for a new phase of ``phase_length`` episodes: ``W = min(5000, L // 2)`` (5,000 for every suite
+    job at scale 1, half the phase in shrunk ones) and ``w = max(1, min(500, W // 10))``."""
+    L = _positive(phase_length, "phase_length")
+    W = max(1, min(AUC_WINDOW, L // 2))
+    return W, max(1, min(MA_WINDOW, W // 10))
 
 
 def terminal_window(length: int) -> int:

@@ -64,6 +64,7 @@ def summary_text(
                 f"- stage {k + 1} (episodes {a}-{b}), mean of its last {w} episodes: "
                 f"{np.nanmean(returns[:, b - w : b]):.2f}"
             )
+        lines += adaptation_lines(cfg, returns)
     spent = sum(timer.values())
     if spent > 0:
         lines.append(
@@ -79,6 +80,62 @@ def summary_text(
         "tb/ (TensorBoard), checkpoint.pt",
     ]
     return "\n".join(lines) + "\n"
+
+
+def adaptation_lines(cfg: TrainConfig, returns: np.ndarray) -> list[str]:
+    """Per change point of a built-in non-stationary run: the adaptation metrics (mean over runs; per run in
+    the report and ``macph compare``), normalised by the new world's scripted and random levels where they
+    were measured (``docs/suite.md``). Nothing for a stationary run, a third-party env, or a change without a
+    full window after it yet."""
+    from macph.envs.reference import reference_levels
+    from macph.metrics.adaptation import (
+        drop_depth,
+        dynamic_regret,
+        post_change_auc,
+        pre_change_level,
+        recovery_time,
+        windows,
+    )
+
+    cps = list(cfg.resolved_change_points)
+    if cfg.env is not None or not cps:
+        return []
+    ret = np.asarray(returns, dtype=np.float64)
+    ret = ret[np.all(np.isfinite(ret), axis=1)]
+    if ret.shape[0] == 0:
+        return []
+    levels: list[tuple[float, float] | None] = []
+    for ph in cfg.resolved_phases:
+        found = reference_levels(cfg.scenario, ph, cfg.convention)
+        ok = "scripted" in found and "random" in found
+        levels.append((float(found["scripted"]["mean"]), float(found["random"]["mean"])) if ok else None)
+    E = ret.shape[1]
+    bounds = stage_bounds([c for c in cps if c < E], E)
+    out = []
+    for k in range(len(bounds) - 1):
+        prev, (c, stop) = bounds[k][0], bounds[k + 1]
+        W, w = windows(stop - c)
+        if stop - c < W:
+            break
+        pre = pre_change_level(ret, c, prev)
+        times, recovered = recovery_time(ret, c, stop, prev, w)
+        line = (
+            f"- change {k + 1} (episode {c}): recovery {np.mean(times):.0f} episodes (moving average of {w}; "
+            f"{int(recovered.sum())}/{len(recovered)} runs regain the pre-change level {np.mean(pre):.2f})"
+        )
+        new_level = levels[k + 1]
+        if new_level is not None:
+            ref, rnd = new_level
+            auc = post_change_auc(ret, c, W, rnd, ref, phase_end=stop)
+            drop = drop_depth(ret, c, W, w, pre, rnd, phase_end=stop)
+            fin = drop[np.isfinite(drop)]  # a run below random before the change has no drop
+            line += f", AUC over {W} episodes {np.mean(auc):.2f}, drop " + (f"{fin.mean():.2f}" if fin.size else "-")
+        out.append(line)
+    known = [lv for lv in levels[: len(bounds)] if lv is not None]
+    if out and len(known) == len(bounds):
+        regret = dynamic_regret(ret, [b[0] for b in bounds[1:]], [lv[0] for lv in known], [lv[1] for lv in known])
+        out.append(f"- dynamic regret (0 = the scripted reference throughout, 1 = random): {np.mean(regret):.2f}")
+    return out
 
 
 def team_lines(cfg: TrainConfig, agent_returns: np.ndarray | None, agents: list[str] | None) -> list[str]:

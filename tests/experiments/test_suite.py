@@ -59,3 +59,13 @@ def test_a_suite_job_runs_end_to_end_and_its_report_has_the_adaptation_metrics(t
     auc = (rec.returns[:, 200:300].astype(np.float64).mean(axis=1) - first.rand) / (first.ref - first.rand)
     np.testing.assert_allclose(first.metrics.auc, auc, rtol=1e-9)
     assert got.regret is not None and got.references[1] is not None
+    # the run's summary.md and macph compare show the same metrics
+    summary = (run / "summary.md").read_text()
+    assert "- change 1 (episode 200): recovery" in summary and "dynamic regret" in summary
+    from macph.experiments.compare import LOWER_IS_BETTER, compare_scores, format_comparison, load_scores
+
+    _, scores = load_scores(run, window=2)
+    assert {"AUC after change 1 (episode 200)", f"dynamic regret{LOWER_IS_BETTER}"} <= set(scores)
+    np.testing.assert_allclose(scores["AUC after change 1 (episode 200)"], first.metrics.auc)
+    text = format_comparison("a", "b", compare_scores(scores, scores, reps=200))
+    assert "| AUC after change 1 (episode 200) |" in text and "A better than B" in text
