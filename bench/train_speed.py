@@ -206,12 +206,14 @@ def prefill_buffer(buffer, n: int, chunk: int = 50_000) -> None:
         buffer.flush()
 
 
-def run_sub(args: dict) -> dict:
-    """Run :func:`measure_one` in a fresh interpreter (own peak memory, own thread pool)."""
+def run_sub(args: dict, tree: str | None = None) -> dict:
+    """Run :func:`measure_one` in a fresh interpreter (own peak memory, own thread pool); ``tree``: another
+    checkout of the project (its own ``bench/train_speed.py`` and package, e.g. the code before a change)."""
     env = dict(os.environ)
     env.setdefault("OMP_NUM_THREADS", str(max(args["threads"], args.get("update_threads") or 0)))
+    script, cwd = (__file__, ROOT) if tree is None else (str(Path(tree) / "bench" / "train_speed.py"), tree)
     p = subprocess.run(
-        [sys.executable, __file__, "--one", json.dumps(args)], capture_output=True, text=True, env=env, cwd=ROOT
+        [sys.executable, script, "--one", json.dumps(args)], capture_output=True, text=True, env=env, cwd=cwd
     )
     if p.returncode != 0:
         raise RuntimeError(f"measurement failed for {args}:\n{p.stderr[-3000:]}")
@@ -256,6 +258,11 @@ def main() -> None:
     ap.add_argument(
         "--precision", default="fp32", help="learner.precision values for the table, comma-separated (fp32,bf16)"
     )
+    ap.add_argument(
+        "--baseline",
+        help="another checkout (e.g. `git worktree add /tmp/base <commit>`): its default (fp32, eager) is timed "
+        "first in every configuration, so ratios against it come from the same sitting",
+    )
     ap.add_argument("--no-compare", action="store_true", help="skip 5 runs lockstep vs one after another")
     ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
     ap.add_argument("--only-benchmarl", action="store_true")
@@ -282,8 +289,11 @@ def main() -> None:
     if args.quick:
         args.fill, args.timed, args.presets = 200, 200, "macph"
     precisions = [p.strip() for p in args.precision.split(",") if p.strip()]
-    if not precisions or any(p not in ("fp32", "bf16") for p in precisions):
-        ap.error(f"--precision takes fp32 and/or bf16, got {args.precision!r}")
+    valid = ("fp32", "bf16", "fp32+compile", "bf16+compile")
+    if not precisions or any(p not in valid for p in precisions):
+        ap.error(f"--precision takes {', '.join(valid)}, got {args.precision!r}")
+    if args.baseline:
+        precisions = ["baseline", *precisions]
     base = dict(
         fill=args.fill,
         timed=args.timed,
@@ -309,8 +319,10 @@ def main() -> None:
                     per_precision = {p: [] for p in precisions}
                     for k in range(args.repeat):  # precisions interleaved, so both see the same machine load
                         for prec in precisions:
-                            extra = {"learner.precision": prec}
-                            r = run_sub({**base, "preset": preset, "scenario": scen, "runs": R, "extra": extra})
+                            tree = args.baseline if prec == "baseline" else None
+                            kind, _, comp = ("fp32" if tree else prec).partition("+")
+                            extra = {"learner.precision": kind, **({"learner.compile": True} if comp else {})}
+                            r = run_sub({**base, "preset": preset, "scenario": scen, "runs": R, "extra": extra}, tree)
                             r["precision"] = prec
                             per_precision[prec].append(r)
                             print(

@@ -22,6 +22,7 @@ Target (docs/speed.md): MACPH update at R = 5 <= 60 ms.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import statistics
 import sys
@@ -102,7 +103,10 @@ def update_flops(learner: Learner, buf) -> float:
 
 
 def bench(name: str, R: int, buffers: dict, iters: int, precision: str = "fp32") -> dict:
-    cfg = make_preset(name, replay={"capacity": CAPACITY}, precision=precision)
+    """``precision``: ``fp32`` or ``bf16``, with ``+compile`` for ``learner.compile=true`` (its compile is in the
+    warm-up, not in the timed updates)."""
+    kind, _, comp = precision.partition("+")
+    cfg = make_preset(name, replay={"capacity": CAPACITY}, precision=kind, compile=bool(comp))
     key = (cfg.replay.kind, R)
     if key not in buffers:
         buffers[key] = make_filled_buffer(cfg.replay, R)
@@ -110,7 +114,8 @@ def bench(name: str, R: int, buffers: dict, iters: int, precision: str = "fp32")
     learner = Learner(cfg, SPEC, R, seed=0)
     for _ in range(3):  # warm-up (allocator, priorities away from their initial max)
         learner.update(buf, 0.5)
-    flops = update_flops(learner, buf)
+    # matmul FLOPs from an eager twin: a dispatch mode around compiled code would count nothing (or recompile)
+    flops = update_flops(learner if not comp else Learner(dataclasses.replace(cfg, compile=False), SPEC, R, 0), buf)
     times = []
     for _ in range(iters * cfg.policy_delay):  # whole policy-delay cycles
         t = time.perf_counter()
@@ -152,7 +157,11 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=15)
     ap.add_argument("--presets", default=",".join(PRESETS))
     ap.add_argument("--runs", default="1,5")
-    ap.add_argument("--precision", default="fp32", help="learner.precision values to time side by side, e.g. fp32,bf16")
+    ap.add_argument(
+        "--precision",
+        default="fp32",
+        help="variants to time side by side: fp32, bf16, fp32+compile, bf16+compile (learner.compile=true)",
+    )
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -324,6 +324,29 @@ def claims(
 
 
 @app.command(
+    help="ADAPTATION.md: the adaptation study on the change suite, every method's metrics with 95% CIs, verdicts "
+    "against MADDPG and the command behind each row."
+)
+def adaptation(
+    results: Path = typer.Argument(
+        Path("results/scale1"), help="Folder holding the suite-navigation/ and suite-communication/ protocol runs."
+    ),
+    out: Path = typer.Option(
+        Path("ADAPTATION.md"), help="File to (re)write; its text above the generated marker is kept."
+    ),
+) -> None:
+    try:
+        from macph.experiments.adaptation_claims import write_adaptation
+
+        if not results.is_dir():
+            raise ValueError(f"{results} is not a folder of protocol runs")
+        path = write_adaptation(out, results)
+    except _user_errors() as exc:
+        _fail(exc)
+    typer.echo(str(path))
+
+
+@app.command(
     help="Run a paper protocol (table2..table5, fig4, fig5, all) and then its report; completed work is skipped."
 )
 def reproduce(

@@ -1,0 +1,55 @@
+"""ADAPTATION.md from synthetic suite records: the metrics, the verdicts against MADDPG, the questions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from macph.configs import to_dict
+from macph.envs.suite import SUITE_CHANGE_POINTS, SUITE_EPISODES, change_kind, suite_phases
+from macph.experiments.adaptation_claims import MARKER, write_adaptation
+from macph.experiments.records import write_record
+from macph.learner import make_preset
+
+
+def _suite_run(root: Path, kind: str, label: str, preset: str, after: float, seed: int) -> None:
+    """A communication suite record: −20 before the change, ``after`` for the changed phase, −20 again."""
+    rng = np.random.default_rng(seed)
+    E, (c1, c2) = SUITE_EPISODES["communication"], SUITE_CHANGE_POINTS["communication"]
+    ret = np.full((5, E), -20.0)
+    ret[:, c1:c2] = after
+    ret += rng.normal(0.0, 1.0, (5, 1)) + 0.5 * rng.standard_normal((5, E))
+    cfg = {
+        "preset": preset,
+        "scenario": "communication-ns",
+        "runs": 5,
+        "episodes": E,
+        "change_points": [c1, c2],
+        "phases": suite_phases(change_kind("communication", kind)),
+        "eval_every": 500,
+        "learner": to_dict(make_preset(preset)),
+    }
+    write_record(root / "suite-communication" / f"communication-{kind}-{label}", cfg, ret)
+
+
+def test_adaptation_md_judges_each_method_against_maddpg(tmp_path: Path) -> None:
+    root = tmp_path / "scale1"
+    _suite_run(root, "rot180", "maddpg", "maddpg", -60.0, 0)  # AUC (−60 + 72.5) / (−12.7 + 72.5) ≈ 0.21
+    _suite_run(root, "rot180", "macph", "macph", -30.0, 1)  # ≈ 0.71: adapts better
+    _suite_run(root, "rot180", "mah", "mah", -60.0, 2)  # the same level as MADDPG, other noise
+    out = tmp_path / "ADAPTATION.md"
+    out.write_text("# head written by hand\n\nkept\n\n" + MARKER + "\nold generated text\n")
+    text = write_adaptation(out, root).read_text()
+    assert text.startswith("# head written by hand\n\nkept") and "old generated text" not in text
+    section = text.split("### communication, `rot180`")[1].split("###")[0]
+    maddpg = next(line for line in section.splitlines() if line.startswith("| MADDPG |"))
+    assert maddpg.split(" | ")[1].startswith("0.2")  # the hand value above
+    verdicts = {line.split(" | ")[0]: line for line in section.splitlines() if "macph compare" in line}
+    assert "| adapts better |" in verdicts["| MACPH"] and "inconclusive at 5 runs" in verdicts["| MAH"]
+    q1 = text.split("**Does MACPH adapt faster")[1].split("**")[1]
+    assert "communication `rot180`: AUC 0.5" in q1 and "adapts better" in q1
+    assert "navigation `rot180`: not run yet" in q1
+    best = text.split("**Which method is best per change kind")[1]
+    assert "communication `rot180`: MACPH (AUC 0.7" in best and "stands out" in best
+    assert "not run yet: `macph reproduce suite-navigation --only navigation-offset-maddpg" in text
