@@ -130,3 +130,11 @@ class ReplayConfig:
         ``beta0 + progress * (1 - beta0)``, baselines' ``LinearSchedule``."""
         p = min(max(float(progress), 0.0), 1.0)
         return self.beta0 + p * (1.0 - self.beta0)
+
+    def progress_at(self, beta: float) -> float:
+        """The training progress in [0, 1] whose :meth:`beta_at` is ``beta`` (its inverse, clipped): how a learner
+        reads the progress from the β the training loop passes to every update. 0 when ``beta0`` is 1 (the
+        schedule is flat, so β says nothing)."""
+        if not self.beta0 < 1:
+            return 0.0
+        return min(max((float(beta) - self.beta0) / (1.0 - self.beta0), 0.0), 1.0)

@@ -339,6 +339,32 @@ class UniformReplay(ReplayBuffer):
         idx = np.minimum((u * self._size).astype(np.int64), self._size - 1)
         return idx, np.ones(shape, dtype=np.float32)
 
+    def sample_recent(self, batch_size: int, window: int) -> Batch:
+        """A minibatch whose every (run, group) draws ``batch_size`` slots uniformly, with replacement, from the
+        ``window`` newest transitions of its run (all stored ones when fewer are stored): ERE's draw (Wang &
+        Ross 2019; ``LearnerConfig.ere`` computes the window). The same number of uniforms as :meth:`sample`
+        (``[R, L, B]``, mapped by ``floor(u·c)`` onto the c = min(window, len) newest slots), so run r's batch
+        depends only on its own data and the call sequence; weights are ones.
+
+        Raises:
+            ValueError: for a bad argument, or if fewer than ``batch_size`` transitions are stored.
+        """
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window <= 0:
+            raise ValueError(f"window must be a positive int, got {window!r}")
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size <= 0:
+            raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+        if self._size < batch_size:
+            raise ValueError(
+                f"cannot sample a batch of {batch_size}: the buffer holds {self._size} transitions "
+                f"per run; wait until len(buffer) >= batch_size"
+            )
+        c = min(int(window), self._size)
+        shape = (self.num_runs, self.groups, int(batch_size))
+        u = self._rng.random(shape)
+        age = np.minimum((u * c).astype(np.int64), c - 1)  # 0 = the oldest of the window, c - 1 = the newest
+        idx = (self._ptr - c + age) % self.capacity
+        return self._gather(idx, np.ones(shape, dtype=np.float32))
+
 
 class PrioritisedReplay(ReplayBuffer):
     """Proportional prioritised replay (Schaul et al. 2016), one sum-tree per (run, agent group).
