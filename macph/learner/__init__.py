@@ -1,12 +1,32 @@
 """The learner layer: batched networks, losses, exploration (Gumbel, APSN), the update, presets.
 
-Public API: :class:`LearnerConfig`, :class:`ApsnConfig`, :data:`PRESETS`, :func:`make_preset`,
-:class:`Learner`. Imports only ``macph.buffers`` (its batch type and ``ReplayConfig``), ``macph.spec``
+Public API: :class:`LearnerConfig`, :class:`ApsnConfig`, the adaptation mechanisms' configs (:class:`ResetConfig`,
+:class:`ShrinkPerturbConfig`, :class:`RedoConfig`, :class:`EreConfig`, :class:`WeightDecayConfig`), :data:`PRESETS`,
+:func:`make_preset`, :class:`Learner`. Imports only ``macph.buffers`` (its batch type and ``ReplayConfig``), ``macph.spec``
 and torch.
 """
 
-from macph.learner.config import ApsnConfig, LearnerConfig
+from macph.learner.config import (
+    ApsnConfig,
+    EreConfig,
+    LearnerConfig,
+    RedoConfig,
+    ResetConfig,
+    ShrinkPerturbConfig,
+    WeightDecayConfig,
+)
 from macph.learner.learner import Learner
 from macph.learner.presets import PRESETS, make_preset
 
-__all__ = ["ApsnConfig", "LearnerConfig", "Learner", "PRESETS", "make_preset"]
+__all__ = [
+    "ApsnConfig",
+    "EreConfig",
+    "LearnerConfig",
+    "Learner",
+    "PRESETS",
+    "RedoConfig",
+    "ResetConfig",
+    "ShrinkPerturbConfig",
+    "WeightDecayConfig",
+    "make_preset",
+]

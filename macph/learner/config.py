@@ -14,6 +14,14 @@ Each switch is read in exactly one place:
 - ``replay``       -> ``macph.buffers.make_buffer`` (the learner only sees the batches)
 - ``share_params`` -> :meth:`LearnerConfig.agent_groups` (how many agent groups own networks, batches
   and priorities per run: N, or 1 when all agents share)
+
+The adaptation mechanisms of issue 25 (docs/readings.md, "Adaptation mechanisms"), all off by default:
+
+- ``reset``, ``shrink_perturb``, ``redo`` -> :meth:`macph.learner.learner.Learner._adapt` (run between
+  updates, after update ``n_updates``)
+- ``ere``               -> :meth:`macph.learner.learner.Learner._sample` (which transitions a batch draws)
+- ``critic_layer_norm`` -> :class:`macph.learner.learner.Learner` (``_critic_ln``, set once in ``__init__``)
+- ``weight_decay``      -> :meth:`macph.learner.learner.Learner._optimizer` (the optimiser of each network)
 """
 
 from __future__ import annotations
@@ -23,7 +31,16 @@ from typing import Any, Literal
 
 from macph.buffers import ReplayConfig
 
-__all__ = ["ApsnConfig", "LearnerConfig", "ReplayConfig"]
+__all__ = [
+    "ApsnConfig",
+    "EreConfig",
+    "LearnerConfig",
+    "RedoConfig",
+    "ReplayConfig",
+    "ResetConfig",
+    "ShrinkPerturbConfig",
+    "WeightDecayConfig",
+]
 
 
 def _default_replay() -> ReplayConfig:
@@ -33,6 +50,158 @@ def _default_replay() -> ReplayConfig:
 
 def _fail(cls: str, name: str, value: Any, rule: str) -> None:
     raise ValueError(f"{cls}.{name} must be {rule}, got {value!r}")
+
+
+def _is_int(value: Any, low: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and value == value  # not NaN
+
+
+def _check_enabled(cls: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        _fail(cls, "enabled", value, "a bool")
+
+
+@dataclass(frozen=True)
+class ResetConfig:
+    """Periodic resets (Nikishin et al., ICML 2022, "The primacy bias in deep RL"; docs/readings.md M1)."""
+
+    enabled: bool = False
+    """Every ``every`` updates, re-initialise every actor, critic and target network of every run (each run
+    from its own generator, as a fresh learner draws them), zero both Adam optimisers' state (moments and
+    step count) and set APSN's σ back to σ_0; the replay buffer is kept. False = off."""
+    every: int = 2000
+    """K, updates between resets (the first after update K). 2,000 updates = 2·10⁵ environment steps at one
+    update per 100 steps: the source's ``reset_interval`` default (rl_with_resets ``train_dense.py``, SAC,
+    counted in environment steps), = 8,000 episodes of 25 steps (docs/readings.md M1 for the change points)."""
+
+    def __post_init__(self) -> None:
+        _check_enabled("ResetConfig", self.enabled)
+        if not _is_int(self.every, 1):
+            _fail("ResetConfig", "every", self.every, "an int >= 1")
+
+
+@dataclass(frozen=True)
+class ShrinkPerturbConfig:
+    """Shrink and perturb (Ash & Adams, NeurIPS 2020, "On warm-starting neural network training"; M2)."""
+
+    enabled: bool = False
+    """Every ``every`` updates, θ ← λ·θ + σ·θ_fresh for every actor, critic and target parameter, θ_fresh a
+    new initialisation drawn as a fresh learner draws it (from each run's own generator), and zero both Adam
+    optimisers' state (the source builds a new optimiser after each shrink-perturb). False = off."""
+    every: int = 2000
+    """K, updates between two shrink-perturbs: the reset's interval (M2: the soft variant at the same cadence)."""
+    shrink: float = 0.4
+    """λ, the factor on the current parameters (JordanAsh/warm_start ``run.py``: ``--shrink 0.4``)."""
+    perturb: float = 0.1
+    """σ, the factor on the fresh initialisation (JordanAsh/warm_start ``run.py``: ``--perturb 0.1``)."""
+
+    def __post_init__(self) -> None:
+        c = "ShrinkPerturbConfig"
+        _check_enabled(c, self.enabled)
+        if not _is_int(self.every, 1):
+            _fail(c, "every", self.every, "an int >= 1")
+        if not (_is_number(self.shrink) and 0 <= self.shrink <= 1):
+            _fail(c, "shrink", self.shrink, "in [0, 1]")
+        if not (_is_number(self.perturb) and 0 <= self.perturb < float("inf")):
+            _fail(c, "perturb", self.perturb, "a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class RedoConfig:
+    """ReDo, recycling dormant units (Sokar et al., ICML 2023, "The dormant neuron phenomenon in deep RL"; M3)."""
+
+    enabled: bool = False
+    """Every ``every`` updates, per network and per (critic copy, run, agent group): find the hidden units whose
+    score (mean |activation| over the update's batch divided by the mean of that over the layer's units) is
+    ≤ ``tau``, re-initialise their incoming weights (Glorot uniform, from the run's own generator) and zero
+    their bias, zero their outgoing weights, and zero the Adam moments of all of those; target networks are
+    left to follow by their soft updates (google/dopamine ``labs/redo``). False = off."""
+    every: int = 1000
+    """F, updates between two checks (the first after update F): Plasticine's TD3 ``redo_frequency`` (one
+    update per environment step there)."""
+    tau: float = 0.025
+    """τ, the dormancy threshold on the normalised score: Plasticine's TD3 ``redo_tau``."""
+    measure_every: int = 0
+    """Also measure the dormant fractions (``dormant_actor``, ``dormant_critic`` in the update's statistics,
+    TensorBoard ``train/dormant_*``) every this many updates, without recycling; works with ``enabled`` off (a
+    diagnostic that changes nothing trained). 0 = only at ReDo's checks."""
+
+    def __post_init__(self) -> None:
+        c = "RedoConfig"
+        _check_enabled(c, self.enabled)
+        if not _is_int(self.every, 1):
+            _fail(c, "every", self.every, "an int >= 1")
+        if not (_is_number(self.tau) and 0 <= self.tau < float("inf")):
+            _fail(c, "tau", self.tau, "a finite number >= 0")
+        if not _is_int(self.measure_every, 0):
+            _fail(c, "measure_every", self.measure_every, "an int >= 0 (0 = only at the checks)")
+
+
+@dataclass(frozen=True)
+class EreConfig:
+    """Emphasising recent experience (ERE; Wang & Ross 2019, "Boosting soft actor-critic: emphasizing recent
+    experience without forgetting the past"; M4). Uniform replay only."""
+
+    enabled: bool = False
+    """The k-th update of every burst of ``burst`` updates (k = 0, 1, …) draws its batch uniformly from the
+    newest c_k = max(⌊N·η^(k·1000/burst)⌋, c_min) transitions of the run (all of them while fewer are stored),
+    N = ``replay.capacity``: the first update of a burst sees the whole buffer, the last the newest
+    N·η^(1000·(burst−1)/burst) (the authors' code, old data first). False = uniform replay over everything."""
+    eta0: float = 0.996
+    """η_0, the recency factor at the start of training (the paper; the authors' code ``eta_0=0.996``)."""
+    c_min: int = 5000
+    """c_min, the smallest window (the paper; the authors' code ``c_min=5000``)."""
+    burst: int = 10
+    """K, updates per burst: 10 updates = 1,000 environment steps at one update per 100 steps, the span of one
+    MuJoCo episode of the paper's bursts (1,000 updates after each 1,000-step episode; M4)."""
+    anneal: bool = True
+    """η anneals linearly from η_0 at the start to 1 at the end of the training (the paper; the authors'
+    ``compute_current_eta``), so the emphasis fades out; False holds η at η_0 (their ``no_eta_anneal``). The
+    training's progress is read from the β the training loop passes to every update (β = β_0 + progress·(1 −
+    β_0), ``ReplayConfig.beta_at``), so annealing needs ``replay.beta0`` < 1."""
+
+    def __post_init__(self) -> None:
+        c = "EreConfig"
+        _check_enabled(c, self.enabled)
+        if not (_is_number(self.eta0) and 0 < self.eta0 <= 1):
+            _fail(c, "eta0", self.eta0, "in (0, 1]")
+        if not _is_int(self.c_min, 1):
+            _fail(c, "c_min", self.c_min, "an int >= 1")
+        if not _is_int(self.burst, 1):
+            _fail(c, "burst", self.burst, "an int >= 1")
+        if not isinstance(self.anneal, bool):
+            _fail(c, "anneal", self.anneal, "a bool")
+
+
+@dataclass(frozen=True)
+class WeightDecayConfig:
+    """Weight decay on the actors' and critics' weight matrices, the plasticity control of Lyle et al. (2024,
+    "Disentangling the causes of plasticity loss in neural networks") with ``critic_layer_norm`` and
+    ``apsn.layer_norm`` (M5)."""
+
+    enabled: bool = False
+    """Decay every weight matrix of every actor and critic (not the biases, not the targets, which follow by
+    their soft updates). False = off (plain Adam)."""
+    coef: float = 0.01
+    """The coefficient. ``decoupled``: each Adam step first multiplies every weight by 1 − lr·coef (AdamW), a
+    shrink of 1e-4 per update at MADDPG's lr 0.01: an e-folding time of 10,000 updates, longer than a phase of
+    the change suite (2,500-5,000 updates) and about one training (7,245-12,245). There is no published MADDPG
+    value; 0.01 is also ``torch.optim.AdamW``'s default (M5)."""
+    kind: Literal["decoupled", "l2"] = "decoupled"
+    """``decoupled`` (AdamW, Loshchilov & Hutter) or ``l2``: coef·θ added to the (clipped) gradient before Adam
+    (``torch.optim.Adam(weight_decay=coef)``; google/dopamine's ``add_decayed_weights``)."""
+
+    def __post_init__(self) -> None:
+        c = "WeightDecayConfig"
+        _check_enabled(c, self.enabled)
+        if not (_is_number(self.coef) and 0 <= self.coef < float("inf")):
+            _fail(c, "coef", self.coef, "a finite number >= 0")
+        if self.kind not in ("decoupled", "l2"):
+            _fail(c, "kind", self.kind, "'decoupled' or 'l2'")
 
 
 @dataclass(frozen=True)
@@ -145,6 +314,20 @@ class LearnerConfig:
     docs/speed.md). Changes only the wall clock (results agree to floating-point rounding)."""
     replay: ReplayConfig = field(default_factory=_default_replay)
     """Replay buffer (uniform | prioritised | composite), built by ``macph.buffers.make_buffer``."""
+    reset: ResetConfig = field(default_factory=ResetConfig)
+    """Periodic resets (Nikishin et al. 2022; off by default)."""
+    shrink_perturb: ShrinkPerturbConfig = field(default_factory=ShrinkPerturbConfig)
+    """Shrink and perturb (Ash & Adams 2020; off by default; not with ``reset``)."""
+    redo: RedoConfig = field(default_factory=RedoConfig)
+    """ReDo's recycling of dormant units and the dormant-fraction diagnostic (Sokar et al. 2023; off by default)."""
+    ere: EreConfig = field(default_factory=EreConfig)
+    """Emphasising recent experience in the batches (Wang & Ross 2019; off by default; uniform replay only)."""
+    critic_layer_norm: bool = False
+    """LayerNorm (no gain or bias) before the activation of every hidden layer of every critic and target
+    critic, as ``apsn.layer_norm`` does for the actors (Lyle et al. 2024's plasticity control with
+    ``weight_decay``); False = MADDPG's critic. The normalised layers run in float32 with ``precision=bf16``."""
+    weight_decay: WeightDecayConfig = field(default_factory=WeightDecayConfig)
+    """Weight decay of the actors' and critics' weights (off by default)."""
 
     def __post_init__(self) -> None:
         c = "LearnerConfig"
@@ -198,6 +381,33 @@ class LearnerConfig:
             _fail(c, "huber_delta", self.huber_delta, "> 0")
         if not isinstance(self.replay, ReplayConfig):
             _fail(c, "replay", self.replay, "a ReplayConfig")
+        for name, cls in (
+            ("reset", ResetConfig),
+            ("shrink_perturb", ShrinkPerturbConfig),
+            ("redo", RedoConfig),
+            ("ere", EreConfig),
+            ("weight_decay", WeightDecayConfig),
+        ):
+            if not isinstance(getattr(self, name), cls):
+                _fail(c, name, getattr(self, name), f"a {cls.__name__}")
+        if not isinstance(self.critic_layer_norm, bool):
+            _fail(c, "critic_layer_norm", self.critic_layer_norm, "a bool")
+        if self.reset.enabled and self.shrink_perturb.enabled:
+            raise ValueError(
+                "LearnerConfig.reset and LearnerConfig.shrink_perturb are both enabled: both re-initialise the "
+                "networks (a reset is a shrink-perturb with shrink 0 and perturb 1); enable one"
+            )
+        if self.ere.enabled and self.replay.kind != "uniform":
+            raise ValueError(
+                f"LearnerConfig.ere needs replay.kind='uniform', got {self.replay.kind!r}: ERE draws each batch "
+                "uniformly from a recent window, and its combination with prioritised or composite (CERB) replay "
+                "is not implemented (switch ere off, or use a uniform-replay preset such as maddpg, map, mah)"
+            )
+        if self.ere.enabled and self.ere.anneal and not self.replay.beta0 < 1:
+            raise ValueError(
+                f"LearnerConfig.ere.anneal reads the training's progress from the annealed beta, which needs "
+                f"replay.beta0 < 1, got {self.replay.beta0!r} (or set ere.anneal=false)"
+            )
         if self.replay.kind == "composite":
             recent = self.replay.recent
             if not self.replay.recent_max < self.batch_size:

@@ -49,6 +49,9 @@ class GumbelExploration:
     def reset_noise(self, params: Sequence[Tensor]) -> None:
         """No episode-level state: a no-op."""
 
+    def reset_scale(self) -> None:
+        """No adaptive scale (a learner reset, ``LearnerConfig.reset``): a no-op."""
+
     def draw_adapt_noise(self, params: Sequence[Tensor], logits_shape: tuple[int, ...]) -> list[Tensor]:
         """The random numbers one :meth:`adapt` consumes: none."""
         return []
@@ -110,6 +113,8 @@ class ParamNoiseExploration:
         device = actor_params[0].device
         sigma0 = torch.tensor(per_run(cfg.sigma0, num_runs, "learner.apsn.sigma0"), dtype=torch.float32, device=device)
         self.sigma = sigma0.reshape(num_runs, 1).repeat(1, n_agents)
+        self._sigma0 = self.sigma.clone()
+        """σ_0 per (run, agent group) ``[R, N]``, what :meth:`reset_scale` restores."""
         self.last_distance = torch.zeros(num_runs, n_agents, device=device)
         self.perturbed: list[Tensor] = [torch.empty_like(p, requires_grad=False) for p in actor_params]
         self.reset_noise(actor_params)
@@ -125,6 +130,12 @@ class ParamNoiseExploration:
     def reset_noise(self, params: Sequence[Tensor]) -> None:
         """Resample the behaviour perturbation at the current σ (call at every episode start)."""
         self._perturb_into(params, self.perturbed)
+
+    @torch.no_grad()
+    def reset_scale(self) -> None:
+        """σ back to σ_0 in place (a learner reset, ``LearnerConfig.reset``: a fresh learner's noise scale);
+        the behaviour perturbation is redrawn at the next episode start, from the reset actor."""
+        self.sigma.copy_(self._sigma0)
 
     @torch.no_grad()
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:

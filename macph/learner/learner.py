@@ -20,7 +20,10 @@ One :meth:`Learner.update` (paper Algorithm 1, one iteration for every agent):
    critic parameters detached, same clip, Adam; then soft target updates (Eqs. 18-19) of all targets;
 5. exploration adaptation (APSN, Eqs. 13-14) on each agent's own observations in the batch, with the
    actor as it was before this update's actor step (its clean logits are shared with the actor loss);
-6. ``buffer.update_priorities(indices, |δ|)`` (Eq. 6; twin critics: max of the two |δ|).
+6. ``buffer.update_priorities(indices, |δ|)`` (Eq. 6; twin critics: max of the two |δ|);
+7. the adaptation mechanisms due after this update (issue 25, all off by default: ReDo, shrink-and-perturb,
+   resets; :meth:`Learner._adapt`), in place, between updates. ERE changes step 1 (:meth:`Learner._sample`),
+   the critic's LayerNorm the critic forward passes, weight decay the optimisers.
 
 Differences from the original (sequential, per-agent TF1) code, all deliberate:
 
@@ -62,6 +65,20 @@ import torch
 from torch import Tensor
 
 from macph.buffers.batch import Batch
+from macph.learner.adaptation import (
+    STREAM_REDO,
+    STREAM_RESET,
+    STREAM_SHRINK_PERTURB,
+    dormant_fraction,
+    dormant_units,
+    ere_eta,
+    ere_window,
+    event_generators,
+    hidden_activations,
+    recycle_,
+    shrink_perturb_,
+    zero_optimizer_state_,
+)
 from macph.learner.compiled import UpdateFns
 from macph.learner.config import LearnerConfig
 from macph.learner.exploration import ParamNoiseExploration, make_exploration
@@ -336,30 +353,20 @@ class Learner:
         self.device = torch.device(device)
         """Where networks, optimiser state, noise and batches live (replay stays in host memory)."""
         self.ci = make_critic_input(cfg, spec)
+        self._critic_ln = cfg.critic_layer_norm  # the one place the critic's LayerNorm switch is read
 
-        gens = run_generators(self.seed, self.R, stream=0)
-        a_sizes = layer_sizes(self.od, self.ad, cfg.hidden, cfg.n_layers)
-        c_sizes = layer_sizes(self.ci.in_dim, self.ci.out_dim, cfg.hidden, cfg.n_layers)
-        # Targets are initialised randomly and independently (no hard copy), as the original MADDPG.
-        self.actor = init_mlp(a_sizes, (1, self.R, self.L), gens)
-        self.critic = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
-        self.actor_target = init_mlp(a_sizes, (1, self.R, self.L), gens)
-        self.critic_target = init_mlp(c_sizes, (self.C, self.R, self.L), gens)
-        # drawn on the CPU (the same initial networks on every device), then moved; a no-op on the CPU
-        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
-            net[:] = [t.to(self.device) for t in net]
+        self._a_sizes = layer_sizes(self.od, self.ad, cfg.hidden, cfg.n_layers)
+        self._c_sizes = layer_sizes(self.ci.in_dim, self.ci.out_dim, cfg.hidden, cfg.n_layers)
         # Padded action slots (a third-party env's agents with fewer actions than the largest): output
         # weights 0 and bias PAD_LOGIT give them probability exactly 0, and exactly 0 gradient, forever.
         self._act_mask = action_mask(spec, self.R, self.L)  # bool [R·L, 1, ad] or None
         if self._act_mask is not None:
             self._act_mask = self._act_mask.to(self.device)
-        if self._act_mask is not None:
-            pad = ~self._act_mask
-            for net in (self.actor, self.actor_target):
-                net[-2].masked_fill_(pad, 0.0)
-                net[-1].masked_fill_(pad, PAD_LOGIT)
             self._real = self._act_mask.to(torch.float32)  # [R·L, 1, ad]
             self._real_count = self._real.sum(dim=(1, 2))  # real slots per group [R·L]
+        self.actor, self.critic, self.actor_target, self.critic_target = self._init_networks(
+            run_generators(self.seed, self.R, stream=0)
+        )
         for p in self.actor + self.critic:
             p.requires_grad_(True)
         # Views sharing the actor's storage, without autograd: the optimiser and load_state_dict
@@ -368,13 +375,8 @@ class Learner:
 
         # Adam is elementwise, so one optimiser over the stacked tensors keeps every group's moments
         # separate. The fused CPU kernel is ~2.5x faster than foreach on these tensors.
-        adam: dict[str, Any] = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
-        try:
-            self.opt_actor = torch.optim.Adam(self.actor, fused=True, **adam)
-            self.opt_critic = torch.optim.Adam(self.critic, fused=True, **adam)
-        except (RuntimeError, ValueError):  # pragma: no cover - a device without a fused kernel
-            self.opt_actor = torch.optim.Adam(self.actor, foreach=True, **adam)
-            self.opt_critic = torch.optim.Adam(self.critic, foreach=True, **adam)
+        self.opt_actor = self._optimizer(self.actor)
+        self.opt_critic = self._optimizer(self.critic)
 
         self.gen = torch.Generator(device=self.device)
         self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
@@ -384,6 +386,51 @@ class Learner:
         self.n_updates = 0
         self.n_actor_updates = 0
         self._last_actor_loss = torch.zeros(self.R, self.N, device=self.device)
+        self._ere_window: int | None = None
+        """ERE's window c_k of the latest batch (None without ERE)."""
+
+    def _init_networks(self, gens: Sequence[torch.Generator]) -> tuple[list[Tensor], ...]:
+        """Actors, critics, target actors and target critics as a fresh learner draws them: in that order from
+        the per-run generators ``gens`` (run r's slices from ``gens[r]``), on the learner's device, padded action
+        slots set. Targets are initialised randomly and independently (no hard copy), as the original MADDPG."""
+        nets = (
+            init_mlp(self._a_sizes, (1, self.R, self.L), gens),
+            init_mlp(self._c_sizes, (self.C, self.R, self.L), gens),
+            init_mlp(self._a_sizes, (1, self.R, self.L), gens),
+            init_mlp(self._c_sizes, (self.C, self.R, self.L), gens),
+        )
+        # drawn on the CPU (the same initial networks on every device), then moved; a no-op on the CPU
+        out = tuple([t.to(self.device) for t in net] for net in nets)
+        self._pad_(out[0], out[2])
+        return out
+
+    @torch.no_grad()
+    def _pad_(self, *actors: list[Tensor]) -> None:
+        """Set the padded action slots of actor parameter lists: output weights 0, output bias PAD_LOGIT."""
+        if self._act_mask is None:
+            return
+        pad = ~self._act_mask
+        for net in actors:
+            net[-2].masked_fill_(pad, 0.0)
+            net[-1].masked_fill_(pad, PAD_LOGIT)
+
+    def _optimizer(self, params: list[Tensor]) -> torch.optim.Optimizer:
+        """Adam over one network's stacked parameters (β 0.9/0.999, ε 1e-8), with ``weight_decay`` (read here
+        only) on its weight matrices: AdamW's decoupled decay, or L2 added to the gradient."""
+        cfg, wd = self.cfg, self.cfg.weight_decay
+        adam: dict[str, Any] = dict(lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+        groups: Any = params
+        cls: type[torch.optim.Adam] | type[torch.optim.AdamW] = torch.optim.Adam
+        if wd.enabled:
+            groups = [
+                {"params": params[0::2], "weight_decay": wd.coef},  # weights
+                {"params": params[1::2], "weight_decay": 0.0},  # biases (PAD_LOGIT slots among them)
+            ]
+            cls = torch.optim.AdamW if wd.kind == "decoupled" else torch.optim.Adam
+        try:
+            return cls(groups, fused=True, **adam)
+        except (RuntimeError, ValueError):  # pragma: no cover - a device without a fused kernel
+            return cls(groups, foreach=True, **adam)
 
     # ------------------------------------------------------------------ acting
 
@@ -432,11 +479,18 @@ class Learner:
     def _critic_forward(self, params: Sequence[Tensor], x: Sequence[Tensor], B: int) -> Tensor:
         """All C critics on the same input parts ``x_k [R·L, rows, d_k] -> Q [C, R, N, B]``."""
         C = len(params[0]) // (self.R * self.L)
-        if C > 1:  # twin critics read the same input: repeat it along the group axis
-            x = [p.unsqueeze(0).expand(C, *p.shape).reshape(C * p.shape[0], *p.shape[1:]) for p in x]
+        x = self._for_critics(x, C)
         return self.ci.q_layout(
-            mlp_forward(params, x, self.cfg.activation, matmul_dtype=self._mm), C, self.R, self.N, B
+            mlp_forward(params, x, self.cfg.activation, self._critic_ln, self._mm), C, self.R, self.N, B
         )
+
+    @staticmethod
+    def _for_critics(x: Sequence[Tensor], C: int) -> Sequence[Tensor]:
+        """Critic input parts ``[R·L, rows, d_k]`` for C critic copies: twin critics read the same input,
+        repeated along the group axis (``[C·R·L, rows, d_k]``); one critic reads them as they are."""
+        if C == 1:
+            return x
+        return [p.unsqueeze(0).expand(C, *p.shape).reshape(C * p.shape[0], *p.shape[1:]) for p in x]
 
     def _group_sum(self, loss: Tensor) -> Tensor:
         """The scalar to differentiate from per-agent losses ``[..., R, N]``: each network's own loss
@@ -534,7 +588,8 @@ class Learner:
         ``q_mean`` (Q_1 on the batch), ``target_mean`` (mean y), ``td_abs_mean`` (the |δ| handed to the
         buffer), ``actor_updated`` ``[R]`` (this update stepped the actors), APSN's ``sigma`` (after
         adaptation) and ``apsn_distance``, and ``finite`` ``[R]`` (False once any loss or parameter of the
-        run is non-finite).
+        run is non-finite); with ERE ``ere_window`` ``[R]`` (the batch's window c_k), and at ReDo's checks and
+        measurements ``dormant_actor`` / ``dormant_critic`` ``[R, L]`` (:meth:`_adapt`).
         """
         threads = self.cfg.update_threads
         before = torch.get_num_threads()
@@ -599,7 +654,7 @@ class Learner:
                 f"update: the buffer samples {groups} batch(es) per run, this learner trains {L} agent group(s) "
                 f"(build it with make_buffer(..., groups=cfg.agent_groups(n_agents)))"
             )
-        b = _to_device(buffer.sample(cfg.batch_size, beta), self.device)
+        b = _to_device(self._sample(buffer, beta), self.device)
         B = b.rew.shape[-1]
         do_actor = self.n_updates % cfg.policy_delay == 0
         # Every random number of the update, drawn first in the order the arithmetic uses them (target
@@ -648,7 +703,92 @@ class Learner:
             actor_updated=torch.full((R,), do_actor, dtype=torch.bool, device=self.device),
             finite=self._finite_per_run(lcd, self._last_actor_loss),
         )
+        if self._ere_window is not None:
+            stats["ere_window"] = torch.full((R,), float(self._ere_window), device=self.device)
+        stats.update(self._adapt(b))
         return stats
+
+    # ------------------------------------------------------------------ adaptation mechanisms (issue 25)
+
+    def _sample(self, buffer: SamplingBuffer, beta: float) -> Batch:
+        """This update's batch: ``buffer.sample(B, beta)``, or with ERE (``cfg.ere``, read here only) a uniform
+        draw from the newest c_k transitions, c_k = max(⌊N·η^(k·1000/K)⌋, c_min) for the k-th update of its
+        burst of K (k = ``n_updates mod K``, N = ``replay.capacity``), η annealed over the training's progress,
+        which the β of the call tells (``ReplayConfig.progress_at``; docs/readings.md M4)."""
+        ere = self.cfg.ere
+        if not ere.enabled:
+            self._ere_window = None
+            return buffer.sample(self.cfg.batch_size, beta)
+        sample_recent = getattr(buffer, "sample_recent", None)
+        if sample_recent is None:
+            raise ValueError(
+                f"learner.ere: the buffer ({type(buffer).__name__}) has no sample_recent; ERE needs uniform "
+                "replay (make_buffer with replay.kind='uniform')"
+            )
+        eta = ere_eta(ere.eta0, self.cfg.replay.progress_at(beta), ere.anneal)
+        c = ere_window(self.n_updates % ere.burst, ere.burst, eta, self.cfg.replay.capacity, ere.c_min)
+        self._ere_window = c
+        return sample_recent(self.cfg.batch_size, c)
+
+    @torch.no_grad()
+    def _adapt(self, b: Batch) -> dict[str, Tensor]:
+        """The mechanisms due after update ``n_updates`` (the one place that reads ``cfg.reset``,
+        ``cfg.shrink_perturb`` and ``cfg.redo``), between updates, in place: ReDo's measurement (on this update's
+        batch, with the networks as this update left them) and recycling, then shrink-and-perturb, then the
+        reset. Returns ReDo's statistics at its measuring updates: ``dormant_actor`` and ``dormant_critic``
+        ``[R, L]`` (the fraction of each network's hidden units that are dormant before recycling; the mean over
+        twin critics), else nothing."""
+        cfg, n = self.cfg, self.n_updates
+        out: dict[str, Tensor] = {}
+        redo = cfg.redo
+        check = redo.enabled and n % redo.every == 0
+        if check or (redo.measure_every > 0 and n % redo.measure_every == 0):
+            dead_actor, dead_critic = self._dormant(b, redo.tau)
+            out["dormant_actor"] = dormant_fraction(dead_actor).reshape(self.R, self.L)
+            out["dormant_critic"] = dormant_fraction(dead_critic).reshape(self.C, self.R, self.L).mean(dim=0)
+            if check:
+                self._recycle(dead_actor, dead_critic)
+        sp = cfg.shrink_perturb
+        if sp.enabled and n % sp.every == 0:
+            self._reinitialise(sp.shrink, sp.perturb, STREAM_SHRINK_PERTURB)
+        if cfg.reset.enabled and n % cfg.reset.every == 0:
+            self._reinitialise(0.0, 1.0, STREAM_RESET)
+            self.exploration.reset_scale()
+        return out
+
+    @torch.no_grad()
+    def _reinitialise(self, shrink: float, perturb: float, stream: int) -> None:
+        """θ ← shrink·θ + perturb·θ_fresh for every actor, critic and target parameter, θ_fresh the networks a
+        fresh learner would draw from run r's generator for the event ``(stream, n_updates)``; then a fresh Adam
+        (zero moments, step 0) for actors and critics. (0, 1) is a reset (Nikishin et al.), (0.4, 0.1)
+        shrink-and-perturb (Ash & Adams)."""
+        fresh = self._init_networks(event_generators(self.seed, self.R, stream, self.n_updates))
+        for net, new in zip((self.actor, self.critic, self.actor_target, self.critic_target), fresh, strict=True):
+            shrink_perturb_(net, new, shrink, perturb)
+        self._pad_(self.actor, self.actor_target)  # exactly 0 and PAD_LOGIT again after a shrink-perturb
+        zero_optimizer_state_(self.opt_actor)
+        zero_optimizer_state_(self.opt_critic)
+
+    @torch.no_grad()
+    def _dormant(self, b: Batch, tau: float) -> tuple[list[Tensor], list[Tensor]]:
+        """ReDo's dormant units of every hidden layer, bool ``[G, hidden]`` each: the actors' (G = R·L) on the
+        observations they act on in batch ``b``, the critics' (G = C·R·L) on its replayed ``(o, a)``."""
+        cfg = self.cfg
+        actor_h = hidden_activations(self._actor_view, (self.ci.actor_obs(b.obs),), cfg.activation, cfg.apsn.layer_norm)
+        parts = self._for_critics(self.ci.critic_input(b.obs, b.act), self.C)
+        critic_h = hidden_activations([p.detach() for p in self.critic], parts, cfg.activation, self._critic_ln)
+        return [dormant_units(h, tau) for h in actor_h], [dormant_units(h, tau) for h in critic_h]
+
+    @torch.no_grad()
+    def _recycle(self, dead_actor: list[Tensor], dead_critic: list[Tensor]) -> None:
+        """ReDo's recycling (:func:`~macph.learner.adaptation.recycle_`) of the online actors and critics, the
+        fresh incoming weights from run r's generator for the event ``(STREAM_REDO, n_updates)`` (drawn whatever
+        is dormant, so a run's draws never depend on its data)."""
+        gens = event_generators(self.seed, self.R, STREAM_REDO, self.n_updates)
+        fresh_actor = [t.to(self.device) for t in init_mlp(self._a_sizes, (1, self.R, self.L), gens)]
+        fresh_critic = [t.to(self.device) for t in init_mlp(self._c_sizes, (self.C, self.R, self.L), gens)]
+        recycle_(self.actor, self.opt_actor, dead_actor, fresh_actor)
+        recycle_(self.critic, self.opt_critic, dead_critic, fresh_critic)
 
     # ------------------------------------------------------------------ checkpoints
 
@@ -663,7 +803,8 @@ class Learner:
         }
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG."""
+        """Everything needed to continue bit-identically: networks, targets, Adam, noise, counters, RNG, and the
+        base seed (the adaptation mechanisms draw their fresh networks from it and ``n_updates``)."""
         return {
             "meta": self._meta(),
             "actor": [p.detach().cpu().clone() for p in self.actor],
@@ -677,6 +818,8 @@ class Learner:
             "n_actor_updates": self.n_actor_updates,
             "last_actor_loss": self._last_actor_loss.cpu().clone(),
             "generator": self.gen.get_state(),
+            # the adaptation mechanisms' fresh draws come from (seed, run, event, n_updates): nothing else to save
+            "seed": self.seed,
         }
 
     @torch.no_grad()
@@ -696,6 +839,7 @@ class Learner:
         self.exploration.load_state_dict(sd["exploration"])
         self.n_updates = int(sd["n_updates"])
         self.n_actor_updates = int(sd["n_actor_updates"])
+        self.seed = int(sd.get("seed", self.seed))  # checkpoints before the adaptation mechanisms: the constructor's
         self._last_actor_loss = sd["last_actor_loss"].to(self.device).clone()
         try:
             self.gen.set_state(sd["generator"])

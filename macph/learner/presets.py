@@ -6,6 +6,7 @@ MAC, MAP and MAH are the paper's ablations (MADDPG + one mechanism each); MACPH 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 from collections.abc import Mapping
@@ -13,7 +14,15 @@ from typing import Any
 
 from macph.buffers import ReplayConfig
 from macph.configs import from_dict, merge, set_dotted, to_dict
-from macph.learner.config import ApsnConfig, LearnerConfig
+from macph.learner.config import (
+    ApsnConfig,
+    EreConfig,
+    LearnerConfig,
+    RedoConfig,
+    ResetConfig,
+    ShrinkPerturbConfig,
+    WeightDecayConfig,
+)
 
 __all__ = ["PRESETS", "SWITCH_KEYS", "make_preset", "preset_of", "switches"]
 
@@ -50,7 +59,8 @@ def make_preset(name: str, **overrides: Any) -> LearnerConfig:
     for layer in (PRESETS[name], overrides):
         nested: dict[str, Any] = {}
         for key, value in layer.items():
-            set_dotted(nested, key, to_dict(value) if dataclasses.is_dataclass(value) else value)
+            # a copy: a later dotted key of the same section must not write into the caller's dict
+            set_dotted(nested, key, to_dict(value) if dataclasses.is_dataclass(value) else copy.deepcopy(value))
         data = merge(data, nested)
     _check_names(data)
     return from_dict(LearnerConfig, data, "LearnerConfig")
@@ -62,7 +72,15 @@ def _check_names(data: Mapping[str, Any]) -> None:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(f"unknown LearnerConfig field(s) {unknown}; valid fields: {', '.join(sorted(fields))}")
-    for key, sub in (("replay", ReplayConfig), ("apsn", ApsnConfig)):
+    for key, sub in (
+        ("replay", ReplayConfig),
+        ("apsn", ApsnConfig),
+        ("reset", ResetConfig),
+        ("shrink_perturb", ShrinkPerturbConfig),
+        ("redo", RedoConfig),
+        ("ere", EreConfig),
+        ("weight_decay", WeightDecayConfig),
+    ):
         if isinstance(data.get(key), Mapping):
             valid = {f.name for f in dataclasses.fields(sub)}
             bad = sorted(set(data[key]) - valid)
@@ -79,8 +97,16 @@ SWITCH_KEYS = (
     "replay.kind",
     "exploration",
     "critic_loss",
+    "reset.enabled",
+    "shrink_perturb.enabled",
+    "redo.enabled",
+    "ere.enabled",
+    "critic_layer_norm",
+    "weight_decay.enabled",
 )
-"""The learner switches that tell the algorithms apart (dotted ``LearnerConfig`` fields; the presets set nothing else)."""
+"""The learner switches that tell the algorithms apart (dotted ``LearnerConfig`` fields; the presets set nothing else).
+The last six are the adaptation mechanisms (issue 25): no preset sets them, so a preset with one of them on is a
+custom configuration under the preset's label, reported with that difference (``macph.experiments.report``)."""
 
 
 def switches(cfg: LearnerConfig | Mapping[str, Any]) -> dict[str, Any]:
