@@ -174,3 +174,47 @@ def test_the_statistics_reach_tensorboard(tmp_path):
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
     assert {"train/dormant_actor", "train/dormant_critic", "train/ere_window"} <= tags
+
+
+def test_a_training_with_every_mechanism_resumes_bit_identically(tmp_path):
+    """Through the training loop and its checkpoints (buffers saved): paused at episode 8, between a ReDo check
+    and a reset, and resumed, a training ends where the uninterrupted one does; its TensorBoard has the tags."""
+    from macph.training.config import build_config
+    from macph.training.loop import Trainer
+
+    over = {
+        "runs": 2,
+        "episodes": 16,
+        "learning_starts": 32,
+        "update_every": 25,
+        "eval_every": 4,
+        "checkpoint_every": 4,
+        "save_buffers": True,
+        "learner.batch_size": 32,
+        "learner.hidden": 8,
+        "learner.replay.capacity": 500,
+        "learner.reset.enabled": True,
+        "learner.reset.every": 5,
+        "learner.redo.enabled": True,
+        "learner.redo.every": 3,
+        "learner.ere.enabled": True,
+        "learner.ere.c_min": 40,
+        "learner.critic_layer_norm": True,
+        "learner.weight_decay.enabled": True,
+    }
+    cfg = build_config("maddpg", "navigation", overrides=over)
+    straight = Trainer(cfg, tmp_path / "a", progress=False, log=lambda m: None)
+    assert straight.train() == "done" and straight.state.updates == 15  # resets after 5, 10, 15
+    paused = Trainer(cfg, tmp_path / "b", progress=False, log=lambda m: None)
+    assert paused.train(until=8) == "paused"
+    paused.release()
+    resumed = Trainer(cfg, tmp_path / "b", resume=True, progress=False, log=lambda m: None)
+    assert resumed.train() == "done"
+    assert all(torch.equal(p, q) for p, q in zip(_all(straight.learner), _all(resumed.learner)))
+    assert np.array_equal(straight.returns, resumed.returns)
+    if cfg.tensorboard:
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        acc = EventAccumulator(str(next((tmp_path / "a").rglob("events.*")).parent))
+        acc.Reload()
+        assert {"train/dormant_actor", "train/dormant_critic", "train/ere_window"} <= set(acc.Tags()["scalars"])
