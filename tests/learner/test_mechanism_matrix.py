@@ -218,3 +218,23 @@ def test_a_training_with_every_mechanism_resumes_bit_identically(tmp_path):
         acc = EventAccumulator(str(next((tmp_path / "a").rglob("events.*")).parent))
         acc.Reload()
         assert {"train/dormant_actor", "train/dormant_critic", "train/ere_window"} <= set(acc.Tags()["scalars"])
+
+
+@pytest.mark.parametrize("mechanisms", sorted(SETS))
+def test_the_mechanisms_name_their_device(mechanisms):
+    """As ``test_device``: no tensor of the mechanisms is made on an implied device, except the fresh networks,
+    which are drawn on the CPU and then moved, as the learner's initial networks (``init_mlp``)."""
+    from .test_device import HostFactoryCalls
+
+    cfg = _cfg("map", mechanisms, **{"redo.enabled": True, "redo.every": 1})
+    L = Learner(cfg, NAV, 2, 0, device="cpu")
+    buf = _filled(cfg, NAV, 2)
+    mode = HostFactoryCalls()
+    with mode:
+        for _ in range(4):
+            L.update(buf, 0.5)
+    calls = sorted(
+        {c for c in mode.calls if not c.startswith(("torch.empty at networks.py", "torch.zeros at networks.py"))}
+    )
+    assert not calls, "factory calls without a device:\n" + "\n".join(calls)
+    assert mode.calls  # the fresh draws were seen (the mode works here)
