@@ -1,21 +1,25 @@
-"""Compiled against eager: every statistic and parameter of a 30-update trajectory, same seed, same buffer.
+"""Compiled against eager: the same update from the same state, and 30 updates each on its own.
 
-Builds two learners with the same seed (``learner.compile`` false and true), fills one replay buffer with
-random transitions (navigation shapes by default: N = 3, obs 18, one 5-way head, B = 1024, R = 5), and
-runs ``--updates`` updates of each from its own copy of that buffer, so both sample with the same
-generator and priorities. After every update it compares every returned statistic and, at the end, every
-parameter, target, Adam moment and the exploration state, and prints the largest relative difference
-``|a − b| / max(|b|, floor)`` of each (``floor`` keeps values near zero from dominating; default 1e-3).
-The issue's bar is 1e-5.
+Two checks, navigation shapes by default (N = 3, obs 18, one 5-way head, B = 1024, R = 5), one replay buffer
+of random transitions per learner (built identically, so both sample the same batches while their priorities
+agree):
 
-Usage: ``python bench/compile_equivalence.py [--presets macph,maddpg,matd3] [--runs 5] [--updates 30]``.
+1. **Same state, one update** (the equivalence of the arithmetic): before each of ``--updates`` updates, the
+   compiled learner (and its buffer) is set to the eager learner's state, both run one update, and every
+   statistic and every gradient (after clipping) is compared: the largest ``|a − b| / max |b|`` per tensor.
+2. **Free running** (how far two float32 orders drift): both learners run ``--updates`` updates from the same
+   start, each on its own; the parameters are compared at the end. Beside it, the same for two *eager* learners
+   whose only difference is the orientation of the narrow matmuls (``macph.learner.kernels.NARROW``): any change
+   of rounding drifts as far, because Adam's first steps are ±lr for every parameter whatever the size of its
+   gradient, so a gradient that rounds to the other sign near 0 moves a weight by 2·lr.
+
+Usage: ``python bench/compile_equivalence.py [--presets macph,maddpg] [--runs 5] [--updates 30]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -51,11 +55,6 @@ def filled_buffer(cfg, spec: EnvSpec, R: int, n: int, seed: int = 0):
     return buf
 
 
-def rel(a: torch.Tensor, b: torch.Tensor, floor: float) -> float:
-    a, b = a.detach().double(), b.detach().double()
-    return float(((a - b).abs() / b.abs().clamp(min=floor)).max()) if a.numel() else 0.0
-
-
 def flat_state(L: Learner) -> dict[str, torch.Tensor]:
     out = {}
     for name in ("actor", "critic", "actor_target", "critic_target"):
@@ -71,48 +70,80 @@ def flat_state(L: Learner) -> dict[str, torch.Tensor]:
     return out
 
 
-def compare(preset: str, scenario: str, R: int, updates: int, floor: float, batch: int, fill: int, **over) -> float:
+def _max_rel(a: torch.Tensor, b: torch.Tensor) -> float:
+    """``max |a − b| / max |b|`` (0 for an all-zero pair)."""
+    a, b = a.detach().double(), b.detach().double()
+    scale = float(b.abs().max()) if b.numel() else 0.0
+    return float((a - b).abs().max()) / scale if scale > 0 else float((a - b).abs().max())
+
+
+def same_state(preset: str, scenario: str, R: int, updates: int, batch: int, fill: int) -> tuple[float, float]:
+    """Check 1: the largest relative difference of the statistics and of the gradients over ``updates`` updates."""
     spec = SPECS[scenario]
-    cfgs = [make_preset(preset, batch_size=batch, replay={"capacity": fill}, compile=c, **over) for c in (False, True)]
-    bufs = [filled_buffer(cfgs[0], spec, R, fill) for _ in cfgs]  # two identical buffers (same seeds)
-    learners = [Learner(c, spec, R, seed=7) for c in cfgs]
-    t0 = time.perf_counter()
-    worst_stat, worst_name = 0.0, ""
+    cfgs = [make_preset(preset, batch_size=batch, replay={"capacity": fill}, compile=c) for c in (False, True)]
+    bufs = [filled_buffer(cfgs[0], spec, R, fill) for _ in cfgs]
+    eager, comp = (Learner(c, spec, R, seed=7) for c in cfgs)
+    worst_stat = worst_grad = 0.0
     for u in range(updates):
-        stats = [L.update(b, 0.4 + 0.01 * u) for L, b in zip(learners, bufs)]
-        for k in stats[0]:
-            r = rel(stats[1][k].float(), stats[0][k].float(), floor)
-            if r > worst_stat:
-                worst_stat, worst_name = r, f"{k} (update {u})"
+        comp.load_state_dict(eager.state_dict())
+        bufs[1].load_state_dict(bufs[0].state_dict())
+        s0, s1 = eager.update(bufs[0], 0.4 + 0.01 * u), comp.update(bufs[1], 0.4 + 0.01 * u)
+        worst_stat = max([worst_stat] + [_max_rel(s1[k].float(), s0[k].float()) for k in s0])
+        for p0, p1 in zip(eager.critic + eager.actor, comp.critic + comp.actor):
+            if p0.grad is not None:
+                worst_grad = max(worst_grad, _max_rel(p1.grad, p0.grad))
+    return worst_stat, worst_grad
+
+
+def free_running(preset: str, scenario: str, R: int, updates: int, batch: int, fill: int, pair: str) -> float:
+    """Check 2: the largest relative parameter difference after ``updates`` free updates of a pair of learners:
+    ``compiled`` (eager vs compiled) or ``narrow`` (eager, narrow matmuls oriented vs plain)."""
+    from macph.learner import kernels
+
+    spec = SPECS[scenario]
+    bufs = []
+    learners = []
+    for k in range(2):
+        cfg = make_preset(preset, batch_size=batch, replay={"capacity": fill}, compile=pair == "compiled" and k == 1)
+        bufs.append(filled_buffer(cfg, spec, R, fill))
+        learners.append(Learner(cfg, spec, R, seed=7))
+    narrow = kernels.NARROW
+    try:
+        for u in range(updates):
+            for k, (L, b) in enumerate(zip(learners, bufs)):
+                kernels.NARROW = 0 if pair == "narrow" and k == 1 else narrow
+                L.update(b, 0.4 + 0.01 * u)
+    finally:
+        kernels.NARROW = narrow
     s0, s1 = flat_state(learners[0]), flat_state(learners[1])
-    worst_p, worst_pname = max(((rel(s1[k], s0[k], floor), k) for k in s0), default=(0.0, ""))
-    comp = learners[1]._fns
-    print(
-        f"{preset:10s} {scenario:13s} R={R} {updates} updates: statistics max rel {worst_stat:.2e} ({worst_name}); "
-        f"state max rel {worst_p:.2e} ({worst_pname}); compiled={comp.compiled} compile {comp.compile_seconds:.1f} s; "
-        f"wall {time.perf_counter() - t0:.0f} s",
-        flush=True,
-    )
-    return max(worst_stat, worst_p)
+    return max(_max_rel(s1[k], s0[k]) for k in s0)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--presets", default="macph")
+    ap.add_argument("--presets", default="macph,maddpg,matd3")
     ap.add_argument("--scenarios", default="navigation")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--updates", type=int, default=30)
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--fill", type=int, default=5000)
-    ap.add_argument("--floor", type=float, default=1e-3)
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
+    print(f"R={a.runs}, B={a.batch}, {a.updates} updates, torch {torch.__version__}; max |a - b| / max |b| per tensor")
+    print(
+        "| preset | scenario | same state: statistics | same state: gradients | free: compiled vs eager | free: eager, narrow matmuls oriented vs plain |"
+    )
+    print("|---|---|---|---|---|---|")
     worst = 0.0
     for scenario in a.scenarios.split(","):
         for preset in a.presets.split(","):
-            worst = max(worst, compare(preset, scenario, a.runs, a.updates, a.floor, a.batch, a.fill))
-    print(f"largest relative difference: {worst:.2e} ({'within' if worst <= 1e-5 else 'OUTSIDE'} 1e-5)")
+            st, gr = same_state(preset, scenario, a.runs, a.updates, a.batch, a.fill)
+            fc = free_running(preset, scenario, a.runs, a.updates, a.batch, a.fill, "compiled")
+            fn = free_running(preset, scenario, a.runs, a.updates, a.batch, a.fill, "narrow")
+            worst = max(worst, st, gr)
+            print(f"| {preset} | {scenario} | {st:.1e} | {gr:.1e} | {fc:.1e} | {fn:.1e} |", flush=True)
+    print(f"\nsame state, largest: {worst:.1e} ({'within' if worst <= 1e-5 else 'OUTSIDE'} 1e-5)")
 
 
 if __name__ == "__main__":

@@ -405,12 +405,19 @@ def main() -> None:
     if not args.no_compare and not args.only_benchmarl:
         preset = "macph" if "macph" in args.presets else args.presets.split(",")[0]
         scen = args.scenarios.split(",")[0]
+        variant = [p for p in precisions if p != "baseline"][-1]  # the last variant listed
+        kind, _, comp = variant.partition("+")
+        cmp_extra = {"learner.precision": kind, **({"learner.compile": True} if comp else {})}
         ratios, lock_t, seq_t = [], [], []
         for k in range(args.repeat):
-            lock = project(run_sub({**base, "preset": preset, "scenario": scen, "runs": 5}), PAPER_EPISODES[scen])
+            lock = project(
+                run_sub({**base, "preset": preset, "scenario": scen, "runs": 5, "extra": cmp_extra}),
+                PAPER_EPISODES[scen],
+            )
             seq = sum(
                 project(
-                    run_sub({**base, "preset": preset, "scenario": scen, "runs": 1, "seed": s}), PAPER_EPISODES[scen]
+                    run_sub({**base, "preset": preset, "scenario": scen, "runs": 1, "seed": s, "extra": cmp_extra}),
+                    PAPER_EPISODES[scen],
                 )
                 for s in range(5)
             )
@@ -419,7 +426,9 @@ def main() -> None:
             seq_t.append(seq)
             print(f"  compare rep {k}: lockstep {lock / 60:.1f} min, sequential {seq / 60:.1f} min", file=sys.stderr)
         results["compare"] = {"ratios": ratios, "lockstep_s": lock_t, "sequential_s": seq_t}
-        print(f"\n## 5 runs in lockstep vs the same 5 runs one after another ({preset}, {scen}, projected)\n")
+        print(
+            f"\n## 5 runs in lockstep vs the same 5 runs one after another ({preset}, {scen}, {variant}, projected)\n"
+        )
         print("| | lockstep R=5 (min) | 5 × R=1 sequential (min) | ratio (med, min) |")
         print("|---|---|---|---|")
         print(

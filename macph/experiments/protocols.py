@@ -156,7 +156,16 @@ STUDY_KINDS = {"navigation": ("rot180", "offset"), "communication": ("rot180", "
 scenario the suite kind with the largest ρ, and the largest-ρ kind that changes something else (sensors
 instead of every actuator, or one agent instead of all)."""
 SUITE_PRESETS = ("maddpg", "macph", "mah")
-"""The paper's methods in the adaptation study (the mechanisms of docs/readings.md join them as switches)."""
+"""The paper's methods in the adaptation study."""
+MECHANISMS: dict[str, dict] = {
+    "reset": {"learner.reset.enabled": True},
+    "shrink_perturb": {"learner.shrink_perturb.enabled": True},
+    "redo": {"learner.redo.enabled": True},
+    "ere": {"learner.ere.enabled": True},
+    "lnwd": {"learner.apsn.layer_norm": True, "learner.critic_layer_norm": True, "learner.weight_decay.enabled": True},
+}
+"""The adaptation mechanisms of docs/readings.md (M1-M5) at their published defaults: name -> switches. The study
+trains MADDPG with each (job label ``maddpg-<name>``)."""
 SUITE_WINDOW = 10
 """M for a suite job's per-stage final windows: the last 10 evaluation points (5,000 episodes) of each stage."""
 
@@ -178,6 +187,11 @@ def suite_job(scenario: str, kind: str, preset: str, label: str | None = None, o
 
 def _suite(scenario: str) -> Protocol:
     jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
+    jobs += tuple(
+        suite_job(scenario, kind, "maddpg", f"maddpg-{name}", over)
+        for kind in STUDY_KINDS[scenario]
+        for name, over in MECHANISMS.items()
+    )
     return Protocol(
         f"suite-{scenario}",
         f"Adaptation to changes that break a stale policy, {scenario} (docs/suite.md)",
