@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -92,17 +91,32 @@ def _phase_words(phase: dict) -> str:
     return ", ".join(f"{k}={v}" for k, v in diff.items() if k != "positions")
 
 
+def _resolved_phases(rec: RunRecord) -> list[dict]:
+    """The record's phases as ``Phase.to_dict`` mappings: its ``phases``, or the paper's (no obstacles, two
+    hidden obstacles, alternating), read from the recorded config alone (a record need not load as a whole
+    current config)."""
+    from macph.envs.schedule import Phase, paper_schedule
+
+    n = len(rec.change_points) + 1
+    given = rec.config.get("phases")
+    if given:
+        return [Phase.from_dict(dict(p)).to_dict() for p in given]
+    paper = paper_schedule(str(rec.scenario), seed=0)
+    return [(paper.phases[0] if k % 2 == 0 else paper.phases[1]).to_dict() for k in range(n)]
+
+
 def phase_references(rec: RunRecord) -> tuple[list[dict], list[dict[str, float] | None]]:
     """The record's resolved phases (``Phase.to_dict`` each) and, per phase, its measured scripted and random
     levels (None where the world was not measured)."""
     from macph.envs.reference import reference_levels
-    from macph.training.config import load_config
 
-    cfg = load_config(Path(rec.path) / "config.yaml")
-    phases = [p.to_dict() for p in cfg.resolved_phases]
+    phases = _resolved_phases(rec)
+    convention = str(rec.config.get("convention", "mpe"))
     refs: list[dict[str, float] | None] = []
+    if str(rec.scenario).startswith("navigation") and int(rec.config.get("n_agents", 3)) != 3:
+        return phases, [None] * len(phases)  # the references were measured with the paper's 3 agents
     for ph in phases:
-        found = reference_levels(cfg.scenario, ph, cfg.convention)
+        found = reference_levels(str(rec.scenario), ph, convention)
         if "scripted" in found and "random" in found:
             refs.append({"scripted": float(found["scripted"]["mean"]), "random": float(found["random"]["mean"])})
         else:
