@@ -4,6 +4,11 @@ Every config in the project is a frozen dataclass with a docstring under each fi
 resolved config is saved as plain data (YAML) next to its results; this module turns such data
 back into the dataclass, checking every key and every type on the way, so a typo or a wrong type
 is a clear :class:`ConfigError` naming the dotted field, never a silent default.
+
+Values are read as YAML (:func:`load_yaml`, for ``--set`` values and config files alike) with numbers
+as in YAML 1.2 and Python: ``1e-3`` is a number, ``010`` is ten, ``1:30`` is a string, and a quoted
+``'2000'`` stays a string (refused where a number is expected). Every number must be finite, and every
+integer fit in 64 bits.
 """
 
 from __future__ import annotations
@@ -11,14 +16,94 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import math
+import re
 import types
-from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+from typing import Any, Literal, NamedTuple, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
 
 class ConfigError(ValueError):
     """A configuration value or key is invalid; the message names the field."""
+
+
+INT64 = 2**63
+"""Every config integer lies in ``(-INT64, INT64)``: what numpy and torch hold (seeds, sizes, counters)."""
+
+
+def _show(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, shortened for a one-line message (a 400-digit integer, a long list)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 12]}...({len(text)} chars)"
+
+
+# ---------------------------------------------------------------------------------------- YAML values
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping names one key twice (YAML would silently keep the last)."""
+
+
+_INT = re.compile(r"^(?:[-+]?[0-9][0-9_]*|[-+]?0x[0-9a-fA-F_]+|[-+]?0o[0-7_]+|[-+]?0b[01_]+)$")
+_FLOAT = re.compile(
+    r"^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?|[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+"
+    r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+)
+_NUMBER_START = list("-+0123456789.")
+
+
+def _numbers_resolvers(keep_yaml11: bool = False) -> dict:
+    """SafeLoader's implicit resolvers with YAML 1.2's numbers instead of YAML 1.1's (no sexagesimal ``1:30``,
+    no octal ``010``, exponents without a dot); ``keep_yaml11``: beside them (a dumper that quotes what
+    either reading would take for a number)."""
+    numbers = () if keep_yaml11 else ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+    table = {
+        k: [(tag, rx) for tag, rx in v if tag not in numbers]
+        for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    for first in _NUMBER_START:
+        table.setdefault(first, [])
+        table[first] = [("tag:yaml.org,2002:int", _INT), ("tag:yaml.org,2002:float", _FLOAT), *table[first]]
+    return table
+
+
+class Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with YAML 1.2 numbers (module docstring) that refuses a key given twice."""
+
+    def construct_mapping(self, node, deep=False):  # noqa: ANN001, ANN201 - yaml's signature
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise DuplicateKeyError(None, None, f"key {key!r} appears twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node):  # noqa: ANN001, ANN201 - yaml's signature
+        text = str(self.construct_scalar(node)).replace("_", "")
+        digits = text.lstrip("+-")
+        return int(text, 0) if digits[:2].lower() in ("0x", "0o", "0b") else int(text, 10)
+
+
+Loader.yaml_implicit_resolvers = _numbers_resolvers()
+Loader.add_constructor("tag:yaml.org,2002:int", Loader.construct_yaml_int)
+
+
+class Dumper(yaml.SafeDumper):
+    """``yaml.SafeDumper`` that quotes every string :class:`Loader` or ``yaml.safe_load`` would read as
+    something else (``'1e5'``, ``'1:30'``)."""
+
+
+Dumper.yaml_implicit_resolvers = _numbers_resolvers(keep_yaml11=True)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text with :class:`Loader` (raises ``yaml.YAMLError``)."""
+    return yaml.load(text, Loader=Loader)  # noqa: S506 - a safe loader
+
+
+def dump_yaml(data: Any) -> str:
+    """YAML text of plain data that :func:`load_yaml` reads back as the same data."""
+    return yaml.dump(data, Dumper=Dumper, sort_keys=False)
 
 
 def to_dict(cfg: Any) -> Any:
@@ -93,17 +178,25 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ConfigError(f"{path} must be an integer, got {value!r}")
+            if not (isinstance(value, float) and value.is_integer()):
+                raise ConfigError(f"{path} must be an integer, got {_show(value)}")
+            value = int(value)  # 1e6: a whole number written as a float
+        if not -INT64 < value < INT64:
+            raise ConfigError(f"{path} must be an integer of 64 bits (|value| < 2**63), got {_show(value)}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{path} must be a number, got {value!r}")
-        return float(value)
+            raise ConfigError(f"{path} must be a number, got {_show(value)}")
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond any float
+            number = math.inf
+        if not math.isfinite(number):
+            raise ConfigError(f"{path} must be a finite number, got {_show(value)}")
+        return number
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{path} must be a string, got {value!r}")
+            raise ConfigError(f"{path} must be a string, got {_show(value)}")
         return value
     if inspect.isclass(tp) and not isinstance(value, tp):
         raise ConfigError(f"{path} must be of type {_type_name(tp)}, got {value!r}")
@@ -134,18 +227,13 @@ def from_dict(cls: type, data: dict, path: str = "") -> Any:
 
 
 def parse_value(text: str) -> Any:
-    """Parse a ``--set KEY=VALUE`` value: YAML scalars and lists (``1e-3``, ``true``, ``[1, 2]``)."""
+    """Parse a ``--set KEY=VALUE`` value as YAML, as a config file's value is read (:func:`load_yaml`):
+    ``1e-3``, ``.inf``, ``true``, ``[1, 2]``, ``{damping: 0.5}``; a quoted ``'2000'`` is the string. Text that
+    is no valid YAML stays the string it is (refused where it does not fit)."""
     try:
-        value = yaml.safe_load(text)
+        return load_yaml(text)
     except yaml.YAMLError:
         return text
-    if isinstance(value, str):
-        # YAML reads 1e-3 as a string; accept Python number syntax too.
-        try:
-            return ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            return value
-    return value
 
 
 def set_dotted(data: dict, key: str, value: Any) -> None:
@@ -173,29 +261,54 @@ def merge(base: dict, override: dict) -> dict:
     return out
 
 
+ITEMS = "items"
+"""Field metadata key: the dataclass whose fields each mapping of a list-of-mappings field holds (``phases``:
+:class:`~macph.envs.schedule.Phase`), so the schema lists them too, as ``phases[].damping``."""
+
+
+class SchemaField(NamedTuple):
+    """One leaf of a config schema: its dotted name, annotation, default and docstring."""
+
+    name: str
+    type: Any
+    default: Any
+    doc: str
+
+
+def config_schema(cls: type, prefix: str = "") -> list[SchemaField]:
+    """Every leaf field of the dataclass ``cls``, nested dataclasses flattened (``learner.replay.capacity``), and
+    the fields of the mappings a list field holds (:data:`ITEMS` metadata) as ``name[].field``. What
+    ``macph fields`` lists, and what the configuration property tests draw from."""
+    docs = _attribute_docstrings(cls)
+    hints = get_type_hints(cls)
+    rows: list[SchemaField] = []
+    for f in dataclasses.fields(cls):
+        name, tp = f"{prefix}{f.name}", hints[f.name]
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+            rows.extend(config_schema(tp, prefix=f"{name}."))
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            default = dataclasses.MISSING
+        rows.append(SchemaField(name, tp, default, docs.get(f.name, "")))
+        items = f.metadata.get(ITEMS)
+        if items is not None:
+            rows.extend(config_schema(items, prefix=f"{name}[]."))
+    return rows
+
+
 def field_docs(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
-    """``(dotted name, default, docstring)`` for every field, nested dataclasses flattened.
+    """``(dotted name, default, docstring)`` for every field of :func:`config_schema`.
 
     Field docstrings are the string literal right under each field in the class source.
     """
-    docs = _attribute_docstrings(cls)
-    rows: list[tuple[str, str, str]] = []
-    hints = get_type_hints(cls)
-    instance_defaults = {}
-    for f in dataclasses.fields(cls):
-        if f.default is not dataclasses.MISSING:
-            instance_defaults[f.name] = f.default
-        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-            instance_defaults[f.name] = f.default_factory()  # type: ignore[misc]
-    for f in dataclasses.fields(cls):
-        name = f"{prefix}{f.name}"
-        tp = hints[f.name]
-        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
-            rows.extend(field_docs(tp, prefix=f"{name}."))
-            continue
-        default = instance_defaults.get(f.name, "(required)")
-        rows.append((name, repr(to_dict(default)), docs.get(f.name, "")))
-    return rows
+    return [
+        (f.name, "(required)" if f.default is dataclasses.MISSING else repr(to_dict(f.default)), f.doc)
+        for f in config_schema(cls, prefix)
+    ]
 
 
 def _attribute_docstrings(cls: type) -> dict[str, str]:
@@ -222,6 +335,15 @@ def _attribute_docstrings(cls: type) -> dict[str, str]:
 
 __all__ = [
     "ConfigError",
+    "Dumper",
+    "DuplicateKeyError",
+    "INT64",
+    "ITEMS",
+    "Loader",
+    "SchemaField",
+    "config_schema",
+    "dump_yaml",
+    "load_yaml",
     "to_dict",
     "from_dict",
     "parse_value",

@@ -15,7 +15,17 @@ from typing import Any, Literal
 import yaml
 
 from macph.buffers.config import PER_RUN_FIELDS
-from macph.configs import ConfigError, from_dict, merge, set_dotted, to_dict
+from macph.configs import (
+    ITEMS,
+    ConfigError,
+    DuplicateKeyError,
+    dump_yaml,
+    from_dict,
+    load_yaml,
+    merge,
+    set_dotted,
+    to_dict,
+)
 from macph.envs.external import EXTERNAL, check_reference
 from macph.envs.schedule import (
     PAPER_CHANGE_POINTS,  # the one definition, in the lowest layer that needs it
@@ -66,7 +76,7 @@ class TrainConfig:
     """Episodes at which the world changes (-ns, or env with env_phases / env_change; without phases obstacles appear at the 1st, 3rd, ... and vanish at the 2nd, 4th, ...); None = the paper's two (times change_scale; -ns only)."""
     change_scale: float = 1.0
     """Factor applied to the paper's change points when change_points is None (quick looks)."""
-    phases: tuple[dict[str, Any], ...] | None = None
+    phases: tuple[dict[str, Any], ...] | None = field(default=None, metadata={ITEMS: Phase})
     """-ns only: the hidden world of each phase, len(change_points) + 1 mappings of Phase fields (n_obstacles, radius, positions, visible, contact_penalty, obstacles_push_all, damping, mass (one or one per agent), accel, max_speed, landmark_range, landmark_offset, collision_penalty, disabled_agents; omitted fields keep the paper's world), e.g. [{}, {damping: 0.5}, {disabled_agents: [0]}]; recorded in full. None = the paper's phases (no obstacles, two hidden obstacles, none, ... alternating)."""
     learning_starts: int | None = None
     """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
@@ -501,28 +511,11 @@ def config_digest(cfg: TrainConfig) -> str:
     return hashlib.sha256(json.dumps(training_identity(cfg), sort_keys=True).encode()).hexdigest()
 
 
-class _DuplicateKeyError(yaml.constructor.ConstructorError):
-    """A mapping names one key twice (YAML would silently keep the last)."""
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
-
-    def construct_mapping(self, node, deep=False):  # noqa: ANN001, ANN201 - yaml's signature
-        seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise _DuplicateKeyError(None, None, f"key {key!r} appears twice", key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
 def read_yaml(path: str | Path) -> dict:
     """Load a YAML mapping, with a clear error for a missing or malformed file."""
     path = Path(path)
     try:
-        data = yaml.load(path.read_bytes().decode("utf-8"), Loader=_UniqueKeyLoader)  # noqa: S506 - a safe loader
+        data = load_yaml(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
     except IsADirectoryError:
@@ -534,7 +527,7 @@ def read_yaml(path: str | Path) -> dict:
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, "problem_mark", None), "line", None)
         where = f" (line {line + 1})" if line is not None else ""
-        detail = f": {exc.problem}" if isinstance(exc, _DuplicateKeyError) else ""
+        detail = f": {exc.problem}" if isinstance(exc, DuplicateKeyError) else ""
         raise ConfigError(f"config file {path} is not valid YAML{where}{detail}") from None
     if data is None:
         return {}
@@ -545,7 +538,7 @@ def read_yaml(path: str | Path) -> dict:
 
 def dump_config(cfg: TrainConfig) -> str:
     """The YAML text of a config (its run record)."""
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    return dump_yaml(to_dict(cfg))
 
 
 def replace(cfg: TrainConfig, **changes) -> TrainConfig:
