@@ -1,12 +1,15 @@
 """The ``macph`` command: train, eval, render, report, reproduce, demo.
 
 Every user error (unknown preset, scenario or key, bad value, unusable run directory, damaged
-checkpoint) is one line on stderr starting with ``error:`` and exit status 2; nothing already
-written is touched.
+checkpoint, a file that cannot be written) is one line on stderr starting with ``error:`` and exit
+status 2; nothing already written is touched. Ctrl-C and SIGTERM stop a training at the next episode
+boundary with a checkpoint and one line (exit status 130 and 143: 128 + the signal).
 """
 
 from __future__ import annotations
 
+import functools
+import signal
 import sys
 from pathlib import Path
 
@@ -41,6 +44,20 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from macph.training.checkpoint import CheckpointError
 
     return (*USER_ERRORS, CheckpointError, RunDirError, OSError)
+
+
+def _out(flag: str, value: str | None) -> Path | None:
+    """A path option's value; an empty one is refused (it would be the working directory)."""
+    if value is not None and not value.strip():
+        _fail(f"{flag} is empty: name a folder (an empty value would be the working directory)")
+    return None if value is None else Path(value)
+
+
+def _interrupted_status() -> int:
+    """The exit status of a training a signal stopped: 128 + the signal (130 Ctrl-C, 143 SIGTERM)."""
+    from macph.training.state import last_stop_signal
+
+    return 128 + (last_stop_signal() or signal.SIGINT)
 
 
 def _print_result(status: str, out_dir: Path) -> None:
@@ -110,13 +127,20 @@ def train(
     set_: list[str] = typer.Option(
         [], "--set", help="Override a config field: KEY=VALUE (dotted keys, e.g. learner.lr=0.005). Repeatable."
     ),
-    out: Path | None = typer.Option(None, help="Run directory [default: runs/<preset>-<scenario>]."),
-    resume: Path | None = typer.Option(
-        None, help="Continue the run in this directory from its checkpoint (--episodes may extend it)."
+    out_: str | None = typer.Option(
+        None,
+        "--out",
+        help="Run directory [default: runs/<preset>-<scenario>]: a new path, an empty folder, or this run's own.",
     ),
-    overwrite: bool = typer.Option(False, help="Replace a different run already in --out."),
+    resume_: str | None = typer.Option(
+        None, "--resume", help="Continue the run in this directory from its checkpoint (--episodes may extend it)."
+    ),
+    overwrite: bool = typer.Option(
+        False, help="Train into --out although it holds something else: its contents move to a dated sibling."
+    ),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
+    out, resume = _out("--out", out_), _out("--resume", resume_)
     if resume is not None:
         given = [
             flag
@@ -161,13 +185,13 @@ def train(
         _fail(exc)
     if status == "failed":
         raise typer.Exit(3)
+    if status == "interrupted":  # the training said so in one line
+        raise typer.Exit(_interrupted_status())
     if status == "done":
         from macph.experiments.plots import draw_run_curve
 
         draw_run_curve(out_dir, warn=lambda msg: typer.echo(msg, err=True))
     _print_result(status, out_dir)
-    if status == "interrupted":
-        raise typer.Exit(130)
 
 
 @app.command(help="List every config field with its default and meaning.")
@@ -211,14 +235,22 @@ def eval_(
 @app.command(help="Write a GIF of a greedy episode of a run's checkpoint (one per phase for -ns scenarios).")
 def render(
     run: Path = typer.Argument(..., help="Run directory."),
-    out: Path | None = typer.Option(None, help="Output folder [default: the run directory]."),
+    out_: str | None = typer.Option(
+        None,
+        "--out",
+        help="Output folder [default: the run directory]: new, empty, a run directory, or one render wrote.",
+    ),
     seed: int = typer.Option(0, help="Seed of the rendered episode."),
     run_index: int = typer.Option(0, "--run-index", help="Which run of the batch to show."),
+    overwrite: bool = typer.Option(
+        False, help="Write into --out although it holds other files: they move to a dated sibling first."
+    ),
 ) -> None:
+    out = _out("--out", out_)
     try:
         from macph.training import render_run
 
-        paths = render_run(run, out or run, seed=seed, run_index=run_index)
+        paths = render_run(run, out or run, seed=seed, run_index=run_index, overwrite=overwrite)
     except _user_errors() as exc:
         _fail(exc)
     for p in paths:
@@ -228,16 +260,20 @@ def render(
 @app.command(help="Run directories -> the paper's tables (Markdown, beside the paper's numbers) and figures.")
 def report(
     runs: list[Path] = typer.Argument(..., help="Run directories (or folders that contain run directories)."),
-    out: Path = typer.Option(Path("report"), help="Output folder."),
+    out_: str = typer.Option("report", "--out", help="Output folder: new, empty, or one a report was written to."),
+    overwrite: bool = typer.Option(
+        False, help="Write into --out although it holds other files: they move to a dated sibling first."
+    ),
 ) -> None:
+    out = _out("--out", out_)
+    assert out is not None
     try:
-        from macph.experiments.report import write_report
-        from macph.experiments.runner import find_run_dirs
+        from macph.experiments.runner import find_run_dirs, write_report_folder
 
         dirs = find_run_dirs(runs)
         if not dirs:
             raise ValueError(f"no run directories found under {', '.join(map(str, runs))}")
-        files = write_report(dirs, out)
+        files = write_report_folder(dirs, out, overwrite=overwrite, log=lambda msg: typer.echo(msg, err=True))
     except _user_errors() as exc:
         _fail(exc)
     for f in files:
@@ -263,12 +299,15 @@ def compare(
     also_b: list[Path] = typer.Option([], "--also-b", help="The same for B."),
 ) -> None:
     try:
-        from macph.experiments.compare import compare_scores, format_comparison, load_pooled_scores
+        from macph.experiments.compare import compare_scores, format_comparison, load_pooled_record, record_scores
 
         if reps < 100:
             raise ValueError(f"--reps must be >= 100, got {reps}")
-        rec_a, a = load_pooled_scores([run_a, *also_a], window)
-        rec_b, b = load_pooled_scores([run_b, *also_b], window)
+        if window is not None and window < 1:
+            raise ValueError(f"--window must be at least 1 evaluation point, got {window}")
+        rec_a = load_pooled_record([run_a, *also_a])  # both sides read first: a missing B is named as such
+        rec_b = load_pooled_record([run_b, *also_b])
+        a, b = record_scores(rec_a, window), record_scores(rec_b, window)
         if rec_a.scenario != rec_b.scenario:
             raise ValueError(f"{run_a} is {rec_a.scenario} and {run_b} is {rec_b.scenario}: not comparable")
         name_a = " + ".join(str(p) for p in (run_a, *also_a)) + (f" ({rec_a.runs} runs)" if also_a else "")
@@ -296,8 +335,13 @@ def claims(
     first_readings: Path | None = typer.Option(
         Path("results/scale1-readings-v1"), help="Runs under the first readings, for the readings table."
     ),
-    out: Path = typer.Option(
-        Path("REPRODUCTION.md"), help="File to (re)write; its text above the generated marker is kept."
+    out_: str = typer.Option(
+        "REPRODUCTION.md",
+        "--out",
+        help="File to (re)write: new, or one holding the generated marker (its text above the marker is kept).",
+    ),
+    overwrite: bool = typer.Option(
+        False, help="Write --out although it lacks the generated marker: the old file moves to a dated sibling."
     ),
     more_runs: list[Path] = typer.Option(
         [],
@@ -316,8 +360,12 @@ def claims(
                 raise ValueError(f"--more-runs {m}: not a folder")
             if m.resolve() == results.resolve():
                 raise ValueError(f"--more-runs {m} is RESULTS itself: its runs would be counted twice")
+        out = _out("--out", out_)
+        assert out is not None
         v1 = first_readings if first_readings is not None and first_readings.is_dir() else None
-        path = write_reproduction(out, results, v1, more_runs)
+        path = write_reproduction(
+            out, results, v1, more_runs, overwrite=overwrite, log=lambda msg: typer.echo(msg, err=True)
+        )
     except _user_errors() as exc:
         _fail(exc)
     typer.echo(str(path))
@@ -335,7 +383,17 @@ def reproduce(
     scale: float = typer.Option(
         1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."
     ),
-    out: Path = typer.Option(Path("results"), help="Folder for the run directories and the report."),
+    out_: str = typer.Option(
+        "results",
+        "--out",
+        help="Folder for the run directories and the report (it writes <out>/<target>/: protocol.json, one run "
+        "directory per job, report/).",
+    ),
+    overwrite: bool = typer.Option(
+        False,
+        help="Where a job's folder, the report folder or protocol.json holds something else, move it to a dated "
+        "sibling instead of refusing.",
+    ),
     runs: int = typer.Option(5, help="Runs per configuration (the paper: 5)."),
     jobs: int = typer.Option(1, help="Configurations trained at once in a local process pool."),
     ray: bool = typer.Option(
@@ -361,6 +419,7 @@ def reproduce(
         "(e.g. --out results/scale1-seed1000 --seed 1000), pooled by `macph claims --more-runs`.",
     ),
 ) -> None:
+    out = _out("--out", out_)
     try:
         from macph.experiments.runner import reproduce as run_reproduce
 
@@ -379,6 +438,7 @@ def reproduce(
             ray_address=ray_address,
             save_buffers=save_buffers,
             seed=seed,
+            overwrite=overwrite,
         )
     except _user_errors() as exc:
         _fail(exc)
@@ -390,10 +450,12 @@ def reproduce(
     help="The small default job: MACPH on non-stationary navigation, 2 runs, change points scaled down; then a plot, a summary and GIFs."
 )
 def demo(
-    out: Path = typer.Option(Path("runs/demo"), help="Run directory."),
+    out_: str = typer.Option("runs/demo", "--out", help="Run directory."),
     episodes: int = typer.Option(6000, help="Episodes per run (change points at 1/2 and 3/4 of them)."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
+    out = _out("--out", out_)
+    assert out is not None
     try:
         from macph.training import render_run, run_training
 
@@ -421,24 +483,97 @@ def demo(
                 typer.echo(f"wrote {p}")
     except _user_errors() as exc:
         _fail(exc)
+    if status == "interrupted":
+        raise typer.Exit(_interrupted_status())
     _print_result(status, out_dir)
 
 
+class _Interrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM outside a training (a training handles them itself: a checkpoint first)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+_signals: list[int] = []
+"""The stop signals this process received outside a training."""
+_said: list[bool] = []
+"""Whether the command's interruption was already said in its one line."""
+
+
+def _training_stopped() -> bool:
+    """Whether a training in this process was stopped by a signal (it said so in its one line)."""
+    state = sys.modules.get("macph.training.state")  # imported once a training ran
+    return state is not None and state.last_stop_signal() is not None
+
+
+def _ignore_signals() -> None:
+    """The command is ending: later stop signals are ignored (in every thread) rather than break the exit."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    """The first stop signal outside a training stops the command at once; later ones (and any after a
+    training stopped on one) only wait for it to end."""
+    _signals.append(signum)
+    if len(_signals) == 1 and not _training_stopped():
+        raise _Interrupted(signum)
+
+
+def _interrupted_exit(exc: BaseException) -> int:
+    """One line for an interrupted command (unless a training already said so), and its exit status."""
+    _ignore_signals()
+    state = sys.modules.get("macph.training.state")
+    stopped = _training_stopped()
+    if not (getattr(exc, "reported", False) or stopped or _said):
+        typer.echo("interrupted", err=True)
+    _said.append(True)
+    signum = getattr(exc, "signum", None)
+    if signum is None:
+        signum = (state.last_stop_signal() if stopped else None) or (_signals[0] if _signals else signal.SIGINT)
+    return 128 + int(signum)
+
+
+def _stoppable(fn):  # noqa: ANN001, ANN202
+    """A command whose interruption (Ctrl-C, SIGTERM) ends in one line and status 128 + the signal (typer would
+    turn it into a silent 130)."""
+
+    @functools.wraps(fn)
+    def command(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        try:
+            return fn(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            raise typer.Exit(_interrupted_exit(exc)) from None
+
+    return command
+
+
+for _info in app.registered_commands:
+    _info.callback = _stoppable(_info.callback)
+
+
 def main() -> None:
-    """Console entry point: usage errors (``--runs abc``, an unknown option) are one ``error:`` line too."""
+    """Console entry point: usage errors (``--runs abc``, an unknown option) are one ``error:`` line too;
+    Ctrl-C and SIGTERM end it with one line and status 128 + the signal."""
     try:  # typer >= 0.20 carries its own copy of click
         from typer._click.exceptions import UsageError
     except ImportError:  # pragma: no cover - older typer on the real click
         from click.exceptions import UsageError
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
     try:
         code = app(standalone_mode=False)
     except UsageError as exc:
         hint = f" (see macph {exc.ctx.info_name} --help)" if exc.ctx is not None and exc.ctx.info_name != "root" else ""
         typer.echo(f"error: {_one_line(exc.format_message())}{hint}", err=True)
         sys.exit(2)
-    except (typer.Abort, KeyboardInterrupt):
-        typer.echo("interrupted", err=True)
-        sys.exit(130)
+    except (typer.Abort, KeyboardInterrupt) as exc:
+        sys.exit(_interrupted_exit(exc))
+    if code == 130 and _signals and not _said:  # interrupted while the command line was read
+        code = _interrupted_exit(_Interrupted(_signals[0]))
+    _ignore_signals()
     sys.exit(code if isinstance(code, int) else 0)
 
 

@@ -7,8 +7,8 @@ is a clear :class:`ConfigError` naming the dotted field, never a silent default.
 
 Values are read as YAML (:func:`load_yaml`, for ``--set`` values and config files alike) with numbers
 as in YAML 1.2 and Python: ``1e-3`` is a number, ``010`` is ten, ``1:30`` is a string, and a quoted
-``'2000'`` stays a string (refused where a number is expected). Every number must be finite, and every
-integer fit in 64 bits.
+``'2000'`` stays a string (refused where a number is expected). Every float must be finite and within
+float32's range, and every integer fit in 64 bits.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ class ConfigError(ValueError):
 
 INT64 = 2**63
 """Every config integer lies in ``(-INT64, INT64)``: what numpy and torch hold (seeds, sizes, counters)."""
+FLOAT32_MAX = 3.4028234663852886e38
+"""Every config float is at most this in magnitude: the networks, losses and noise are float32 tensors."""
 
 
 def _show(value: Any, limit: int = 60) -> str:
@@ -193,6 +195,10 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
             number = math.inf
         if not math.isfinite(number):
             raise ConfigError(f"{path} must be a finite number, got {_show(value)}")
+        if abs(number) > FLOAT32_MAX:
+            raise ConfigError(
+                f"{path} must be a number of float32 range (|value| <= 3.4e38: tensors are float32), got {_show(value)}"
+            )
         return number
     if tp is str:
         if not isinstance(value, str):
@@ -201,6 +207,12 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
     if inspect.isclass(tp) and not isinstance(value, tp):
         raise ConfigError(f"{path} must be of type {_type_name(tp)}, got {value!r}")
     return value
+
+
+def check_value(value: Any, tp: Any, path: str) -> Any:
+    """``value`` checked against the annotation ``tp`` (minimally converted: a whole float to int, an int to
+    float, a list to a tuple); raises :class:`ConfigError` naming ``path``."""
+    return _coerce(value, tp, path)
 
 
 def from_dict(cls: type, data: dict, path: str = "") -> Any:
@@ -336,7 +348,9 @@ def _attribute_docstrings(cls: type) -> dict[str, str]:
 __all__ = [
     "ConfigError",
     "Dumper",
+    "check_value",
     "DuplicateKeyError",
+    "FLOAT32_MAX",
     "INT64",
     "ITEMS",
     "Loader",

@@ -46,7 +46,8 @@ class ReplayConfig:
     one |T| per run (as long as ``runs``; the batch size stays the same, so the prioritised part is
     ``B - |T|`` per run); not with ``staging``."""
     alpha: float = 0.6
-    """Priority exponent: P(i) = p_i^alpha / sum_k p_k^alpha (0 gives uniform sampling)."""
+    """Priority exponent in [0, 1]: P(i) = p_i^alpha / sum_k p_k^alpha (0 gives uniform sampling, 1 full
+    prioritisation)."""
     beta0: float = 0.4
     """Initial importance-sampling exponent. The caller anneals beta from here to 1 over training
     (see ``beta_at``) and passes the current value to ``sample``."""
@@ -89,8 +90,8 @@ class ReplayConfig:
                 raise ValueError(f"replay.{name} must be > 0, got {value}")
         if isinstance(self.recent, (tuple, list)) and not self.recent:
             raise ValueError("replay.recent must be an int or a non-empty list of ints (one per run), got []")
-        if not 0 <= self.alpha < float("inf"):  # also rejects NaN
-            raise ValueError(f"replay.alpha must be a finite number >= 0, got {self.alpha}")
+        if not 0 <= self.alpha <= 1:  # also rejects NaN; above 1 the priorities p**alpha overflow soon
+            raise ValueError(f"replay.alpha must be a number in [0, 1] (PER's range), got {self.alpha}")
         if not 0 <= self.beta0 <= 1:
             raise ValueError(f"replay.beta0 must be in [0, 1], got {self.beta0}")
         if not self.eps > 0:

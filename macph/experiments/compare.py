@@ -21,13 +21,23 @@ from macph.experiments.records import RunRecord, load_record, merge_runs, split_
 from macph.metrics import eval_points, stage_bounds
 from macph.metrics.intervals import Comparison, compare
 
-__all__ = ["run_scores", "record_scores", "load_scores", "load_pooled_scores", "compare_scores", "format_comparison"]
+__all__ = [
+    "run_scores",
+    "record_scores",
+    "load_scores",
+    "load_pooled_record",
+    "load_pooled_scores",
+    "compare_scores",
+    "format_comparison",
+]
 
 
 def run_scores(
     returns: np.ndarray, eval_every: int, window: int, change_points: Sequence[int] = ()
 ) -> dict[str, np.ndarray]:
     """Per-run scores ``{name: [R]}`` of a ``[R, episodes]`` return array (module docstring)."""
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ValueError(f"the window M must be at least 1 evaluation point, got {window!r}")
     arr = np.asarray(returns, dtype=np.float64)
     if not change_points:
         pts = eval_points(arr, eval_every)
@@ -48,7 +58,11 @@ def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.nda
     if rec.episodes_done < int(rec.config["episodes"]):
         raise ValueError(f"{rec.path}: unfinished ({rec.episodes_done} of {rec.config['episodes']} episodes)")
     m = window if window is not None else paper.WINDOWS.get(paper.base_scenario(rec.scenario), 40)
-    return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
+    try:
+        return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
+    except ValueError as exc:
+        hint = "" if window is not None else " (the paper's for this scenario; --window sets another)"
+        raise ValueError(f"{rec.path}: {exc}{hint}") from None
 
 
 def _single(run_dir: str | Path) -> RunRecord:
@@ -67,15 +81,19 @@ def load_scores(run_dir: str | Path, window: int | None = None) -> tuple[RunReco
     return rec, record_scores(rec, window)
 
 
+def load_pooled_record(run_dirs: Sequence[str | Path]) -> RunRecord:
+    """The record of one directory, or of several trained with different base seeds pooled into one
+    (:func:`macph.experiments.records.merge_runs`: the same configuration, finished and uninterrupted)."""
+    if len(run_dirs) == 1:
+        return _single(run_dirs[0])
+    return merge_runs([_single(d) for d in run_dirs])
+
+
 def load_pooled_scores(
     run_dirs: Sequence[str | Path], window: int | None = None
 ) -> tuple[RunRecord, dict[str, np.ndarray]]:
-    """:func:`load_scores` of one directory, or of several trained with different base seeds pooled into
-    one record (:func:`macph.experiments.records.merge_runs`: the same configuration, finished and
-    uninterrupted)."""
-    if len(run_dirs) == 1:
-        return load_scores(run_dirs[0], window)
-    rec = merge_runs([_single(d) for d in run_dirs])
+    """:func:`record_scores` of :func:`load_pooled_record`."""
+    rec = load_pooled_record(run_dirs)
     return rec, record_scores(rec, window)
 
 

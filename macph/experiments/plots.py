@@ -7,6 +7,7 @@ wrote. Std bands are the standard deviation across runs (population, ``ddof=0``)
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from matplotlib.figure import Figure
 
 from macph.experiments.records import RunRecord, load_record
 from macph.metrics import eval_points, stage_bounds
+from macph.rundir import atomic_write_bytes
 
 __all__ = [
     "CurveSeries",
@@ -48,10 +50,13 @@ def _new_figure(width: float, height: float) -> Figure:
 
 
 def _save(fig: Figure, path: str | os.PathLike[str]) -> Path:
+    """Draw ``fig`` into memory, then write it atomically (a failed write keeps the previous file)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(out, format="png")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    atomic_write_bytes(out, buf.getvalue())
     return out
 
 

@@ -364,7 +364,7 @@ def load_record(run_dir: str | os.PathLike[str]) -> RunRecord:
     """
     root = Path(run_dir)
     if not root.is_dir():
-        raise ValueError(f"{root}: not a directory")
+        raise ValueError(f"{root}: not a directory{'' if root.exists() else ' (it does not exist)'}")
     cfg_path, ret_path, meta_path = root / CONFIG_FILE, root / RETURNS_FILE, root / META_FILE
     if not cfg_path.is_file():
         raise ValueError(f"{root}: holds no run record ({CONFIG_FILE} missing)")
@@ -500,9 +500,13 @@ def merge_runs(records: Sequence[RunRecord]) -> RunRecord:
 
 
 def find_records(root: str | os.PathLike[str]) -> list[Path]:
-    """All run directories (holding ``config.yaml`` and ``returns.npy``) at or below ``root``, sorted."""
+    """All run directories (holding ``config.yaml`` and ``returns.npy``) at or below ``root``, sorted; old
+    contents moved to a dated sibling (:func:`macph.outdir.is_moved_aside`) below ``root`` are left out."""
+    from macph.outdir import is_moved_aside
+
     base = Path(root)
-    return sorted(p.parent for p in base.rglob(CONFIG_FILE) if (p.parent / RETURNS_FILE).is_file())
+    found = (p.parent for p in base.rglob(CONFIG_FILE) if (p.parent / RETURNS_FILE).is_file())
+    return sorted(d for d in found if not any(is_moved_aside(Path(n)) for n in d.relative_to(base).parts))
 
 
 def split_per_run(record: RunRecord) -> list[RunRecord]:

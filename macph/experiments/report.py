@@ -54,6 +54,7 @@ from macph.metrics import (
     teams,
 )
 from macph.metrics.intervals import Interval, interval
+from macph.rundir import atomic_write_bytes
 
 __all__ = [
     "SWEEP_KEYS",
@@ -1175,5 +1176,5 @@ def write_report(
         images["figure5"] = p.name
         written.append(p)
     md = out / "report.md"
-    md.write_text(render_markdown(groups, images, fractions, title), encoding="utf-8")
+    atomic_write_bytes(md, render_markdown(groups, images, fractions, title).encode("utf-8"))
     return [md, *written]

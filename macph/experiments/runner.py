@@ -8,13 +8,21 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 from macph.experiments.protocols import PROTOCOLS, Job, Protocol, get_protocol
-from macph.rundir import CONFIG, FINISHED, has_checkpoint, read_status
+from macph.outdir import (
+    REPORT_NAMES,
+    check_out_text,
+    claim_output_folder,
+    is_moved_aside,
+    move_aside,
+    output_folder,
+)
+from macph.rundir import CONFIG, FINISHED, INTERRUPTED, RunDirError, has_checkpoint, read_status
 
 GREEDY_EVAL_EPISODES = 10
 """Noise-free evaluation episodes per evaluation point in every protocol job (logged beside the
@@ -35,6 +43,8 @@ class JobSpec:
     """Dotted config overrides, scale already applied."""
     progress: bool = False
     """Show a progress bar."""
+    overwrite: bool = False
+    """A job folder that holds something else is moved to a dated sibling instead of refused."""
 
 
 def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed: int = 0) -> dict:
@@ -77,6 +87,7 @@ def job_specs(
     progress: bool,
     save_buffers: bool = False,
     seed: int = 0,
+    overwrite: bool = False,
 ) -> list[JobSpec]:
     """Resolve every job of ``protocol`` under ``out/<protocol>/`` (``save_buffers``: checkpoints hold the
     replay buffers, so an interrupted job resumes exactly; without, it starts again, :func:`run_job`;
@@ -91,6 +102,7 @@ def job_specs(
             job.scenario,
             {**scaled_overrides(job, protocol, scale, runs, seed), **extra},
             progress,
+            overwrite,
         )
         for job in protocol.jobs
     ]
@@ -103,28 +115,52 @@ def job_status(run_dir: Path) -> str:
     return "partial" if has_checkpoint(run_dir) else "new"
 
 
+def check_job_folder(spec: JobSpec) -> None:
+    """Refuse (``RunDirError``) a job folder that holds something else than this job's run: files that are not
+    a run, or another run (another --scale, --runs or reading?), unless ``spec.overwrite``. Writes nothing."""
+    from macph.training import resolve_train_config
+    from macph.training.run_dir import OutState, out_state
+
+    if spec.overwrite:
+        return
+    run_dir = Path(spec.run_dir)
+    state = out_state(run_dir, resolve_train_config(spec.preset, spec.scenario, overrides=spec.overrides))
+    if state == OutState.OTHER_RUN:
+        raise RunDirError(
+            f"{run_dir} holds a run with a different config (another --scale, --runs or reading?); use another "
+            f"--out, or --overwrite to move it to a dated sibling"
+        )
+    if state == OutState.FOREIGN:
+        from macph.outdir import describe, listing
+
+        raise RunDirError(
+            f"{run_dir} is not empty and holds no run ({describe(listing(run_dir))}); use another --out, or "
+            f"--overwrite to move its contents to a dated sibling"
+        )
+
+
 def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
     """Train one job to completion (skip if done, resume if partial); returns (run_dir, status)."""
     from macph.training import resolve_train_config, run_training
-    from macph.training.config import load_config, training_identity
+    from macph.training.config import load_config
 
     if threads:
         import torch
 
         torch.set_num_threads(threads)
     run_dir = Path(spec.run_dir)
-    cfg = resolve_train_config(spec.preset, spec.scenario, overrides=spec.overrides)
+    check_job_folder(spec)
     status = job_status(run_dir)
-    if status != "new":
-        saved = load_config(run_dir / CONFIG)
-        if training_identity(saved) != training_identity(cfg):  # records-only fields may differ
-            raise ValueError(
-                f"{run_dir} holds a run with a different config (another --scale, --runs or reading?); "
-                f"use another --out or remove it"
-            )
+    if status != "new" and spec.overwrite:
+        from macph.training.config import training_identity
+
+        cfg = resolve_train_config(spec.preset, spec.scenario, overrides=spec.overrides)
+        if training_identity(load_config(run_dir / CONFIG)) != training_identity(cfg):
+            status = "other"
     if status == "done":
         return str(run_dir), "skipped"
-    if status == "partial" and not saved.save_buffers:
+    restart = status == "other"
+    if status == "partial" and not load_config(run_dir / CONFIG).save_buffers:
         # its checkpoints hold no replay buffers: a resume would start them empty, which is not the protocol's
         # uninterrupted training (it changes results), so the job starts again
         print(
@@ -132,16 +168,16 @@ def run_job(spec: JobSpec, threads: int | None = None) -> tuple[str, str]:
             f"episode 0 (reproduce --save-buffers makes interrupted jobs resume exactly)",
             file=sys.stderr,
         )
-        status = "new"
+        status, restart = "new", True
     if status == "partial":
         st, _ = run_training(resume=run_dir, progress=spec.progress)
-    else:
+    else:  # new, or started again: the old contents move to a dated sibling (never deleted)
         st, _ = run_training(
             spec.preset,
             spec.scenario,
             overrides=spec.overrides,
             out=run_dir,
-            overwrite=(run_dir / "config.yaml").exists(),
+            overwrite=restart or spec.overwrite,
             progress=spec.progress,
         )
     if st == "done":
@@ -176,12 +212,74 @@ def run_jobs(
         remote = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(run_job)
         return ray.get([remote.remote(s, 1) for s in specs])
     if jobs <= 1:
-        return [run_job(s) for s in specs]
+        results = []
+        for s in specs:  # a job stopped by Ctrl-C or SIGTERM stops the others too
+            results.append(run_job(s))
+            if results[-1][1] == INTERRUPTED:
+                break
+        return results
     import multiprocessing as mp
 
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(run_job, JobSpec(s.run_dir, s.preset, s.scenario, s.overrides, False), 1) for s in specs]
+        futures = [
+            pool.submit(run_job, JobSpec(s.run_dir, s.preset, s.scenario, s.overrides, False, s.overwrite), 1)
+            for s in specs
+        ]
         return [f.result() for f in futures]
+
+
+def write_report_folder(
+    record_dirs: Sequence[Path],
+    out: Path,
+    overwrite: bool = False,
+    log: Callable[[str], None] | None = None,
+    **kwargs: object,
+) -> list[Path]:
+    """:func:`macph.experiments.report.write_report` into ``out`` under the output-folder rule
+    (:func:`macph.outdir.claim_output_folder`: new, empty, or a folder a report was written to; ``overwrite``
+    moves anything else there to a dated sibling), recording what it wrote in the folder's manifest."""
+    from macph.experiments.report import write_report
+
+    out = check_out_text("--out", out) or Path(out)
+    with output_folder(out, "--out", REPORT_NAMES, overwrite, log=log) as written:
+        written += write_report(record_dirs, out, **kwargs)  # type: ignore[arg-type]
+    return written
+
+
+class ReproduceInterrupted(KeyboardInterrupt):
+    """A job of ``reproduce`` was stopped by Ctrl-C or SIGTERM (its training said so in one line)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum, self.reported = signum, True
+
+
+def _check_protocol_folder(proto_dir: Path, name: str, specs: Sequence[JobSpec], overwrite: bool) -> None:
+    """Before any training: ``<out>/<protocol>`` must be (or become) a folder whose ``protocol.json`` (if any)
+    is this protocol's, whose job folders hold nothing but these jobs' runs, and whose ``report/`` is a report
+    folder; else refused naming it (``overwrite``: checked again, and moved aside, when written)."""
+    flag = "--out"
+    if proto_dir.exists() and not proto_dir.is_dir():
+        raise RunDirError(f"{flag}: {proto_dir} is a file, not a folder")
+    record = proto_dir / "protocol.json"
+    if not overwrite:
+        if record.exists() and _protocol_name(record) != name:
+            raise RunDirError(
+                f"{record} exists and is not macph's record of the {name} protocol; use another --out, or "
+                f"--overwrite to move it to a dated sibling"
+            )
+        if (proto_dir / "report").exists():
+            claim_output_folder(proto_dir / "report", flag, REPORT_NAMES, overwrite=False)
+    for spec in specs:
+        check_job_folder(spec)
+
+
+def _protocol_name(path: Path) -> str | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data.get("name") if isinstance(data, dict) and isinstance(data.get("name"), str) else None
 
 
 def reproduce(
@@ -196,8 +294,13 @@ def reproduce(
     ray_address: str | None = None,
     save_buffers: bool = False,
     seed: int = 0,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Run a paper target (or ``all``) and write its report; returns the report files.
+
+    It writes ``out/<protocol>/``: ``protocol.json``, one run directory per job and ``report/``, each of which
+    must be new, empty or the project's own (checked for every protocol before any training; ``overwrite``
+    moves what is not to a dated sibling); nothing else in ``out`` is touched.
 
     ``seed`` is every job's base seed (default 0, the seeds of ``results/scale1``): more runs of a
     protocol go to another ``out`` folder with another seed, and ``macph claims --more-runs`` pools them.
@@ -206,9 +309,11 @@ def reproduce(
     configurations that matter most can be trained first; the report then covers the jobs that are
     done, and a later call without ``only`` skips them.
     """
-    from macph.experiments.report import write_report
     from macph.training.checkpoint import atomic_write_bytes
 
+    out = check_out_text("--out", out) or Path(out)
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"--out {out} is a file, not a folder")
     names = list(PROTOCOLS) if target == "all" else [get_protocol(target).name]
     if jobs <= 0:
         raise ValueError(f"--jobs must be > 0, got {jobs}")
@@ -224,18 +329,24 @@ def reproduce(
             raise ValueError(
                 f"--only {', '.join(unknown)}: not a preset or job of {target}; choose from {', '.join(sorted(known))}"
             )
-    files: list[Path] = []
-    for name in names:
+    chosen: dict[str, list[JobSpec]] = {}
+    for name in names:  # every folder checked before the first training starts
         protocol = PROTOCOLS[name]
-        specs = job_specs(protocol, Path(out), scale, runs, progress and jobs == 1 and not use_ray, save_buffers, seed)
+        show = progress and jobs == 1 and not use_ray
+        specs = job_specs(protocol, out, scale, runs, show, save_buffers, seed, overwrite)
         if wanted:  # job_specs keeps the protocol's job order
             specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:
                 continue
+        _check_protocol_folder(out / name, name, specs, overwrite)
+        chosen[name] = specs
+    files: list[Path] = []
+    for name, specs in chosen.items():
+        protocol = PROTOCOLS[name]
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray, ray_address=ray_address)
-        proto_dir = Path(out) / name
+        proto_dir = out / name
         # the report covers every finished job of the protocol, also those an earlier --only call trained
-        every = job_specs(protocol, Path(out), scale, runs, False, seed=seed)
+        every = job_specs(protocol, out, scale, runs, False, seed=seed)
         done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
         status = dict(results)
         record = {
@@ -249,10 +360,20 @@ def reproduce(
                 {"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))} for s in every
             ],
         }
-        atomic_write_bytes(proto_dir / "protocol.json", json.dumps(record, indent=2).encode())
-        files += write_report(
+        record_path = proto_dir / "protocol.json"
+        if overwrite and record_path.exists() and _protocol_name(record_path) != name:
+            print(f"note: moved the previous {record_path} to {move_aside(record_path)}", file=sys.stderr)
+        atomic_write_bytes(record_path, json.dumps(record, indent=2).encode())
+        stopped = [st for _, st in results if st == INTERRUPTED]
+        if stopped:  # the job said so; the report waits for the rerun
+            from macph.training.state import last_stop_signal
+
+            raise ReproduceInterrupted(last_stop_signal() or 2)
+        files += write_report_folder(
             [Path(s.run_dir) for s in every if s.run_dir in done],
             proto_dir / "report",
+            overwrite=overwrite,
+            log=lambda msg: print(msg, file=sys.stderr),
             window=protocol.window,
             title=protocol.title,
             target=name,
@@ -261,7 +382,9 @@ def reproduce(
 
 
 def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
-    """Run directories among ``paths`` or below them (a run directory holds config.yaml)."""
+    """Run directories among ``paths`` or below them (a run directory holds config.yaml); below a path, the
+    old contents that ``--overwrite`` or a restart moved to a dated sibling (``<name>.old-<date>``) are left
+    out (name such a folder itself to include it)."""
     found: list[Path] = []
     for p in map(Path, paths):
         if not p.exists():
@@ -269,5 +392,6 @@ def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
         if (p / CONFIG).exists():
             found.append(p)
         else:
-            found.extend(sorted(c.parent for c in p.rglob(CONFIG)))
+            below = (c.parent for c in p.rglob(CONFIG))
+            found.extend(sorted(d for d in below if not any(is_moved_aside(Path(n)) for n in d.relative_to(p).parts)))
     return found

@@ -11,8 +11,9 @@ import numpy as np
 
 from macph.configs import ConfigError
 from macph.envs.external import EXTERNAL, env_reference
-from macph.rundir import CONFIG, DONE, RunDirError
-from macph.training.config import TrainConfig, build_config, load_config, read_yaml, replace
+from macph.outdir import RENDER_NAMES, check_out_text, output_folder
+from macph.rundir import CONFIG, RunDirError
+from macph.training.config import TrainConfig, build_config, expand_dotted, load_config, read_yaml, replace
 from macph.training.loop import Trainer, make_env
 
 
@@ -35,7 +36,7 @@ def resolve_train_config(
             raise ConfigError(f"{flag} must name a{'n' if flag == '--env' else ''} {flag[2:]}, got an empty string")
     if env is not None and scenario is not None:
         raise ConfigError(f"--env and --scenario exclude each other (got --scenario {scenario} and --env {env})")
-    base = read_yaml(config_file) if config_file else {}
+    base = expand_dotted(read_yaml(config_file), f"config file {config_file}") if config_file else {}
     flags: dict[str, object] = {
         k: v for k, v in {"runs": runs, "episodes": episodes, "seed": seed}.items() if v is not None
     }
@@ -44,9 +45,16 @@ def resolve_train_config(
         merged["env"] = env_reference(env)
     merged.update(overrides or {})
     named_env = merged.get("env", base.get("env")) is not None
+    # a file's preset or scenario as given: an empty or null one is refused, not replaced by the default
+    chosen_preset = preset if preset is not None else base.get("preset", "macph")
+    chosen_scenario = (
+        scenario if scenario is not None else base.get("scenario", EXTERNAL if named_env else "navigation")
+    )
+    if not isinstance(chosen_scenario, str):
+        raise ConfigError(f"scenario must be a string, got {chosen_scenario!r}")
     return build_config(
-        preset=preset or base.get("preset") or "macph",
-        scenario=scenario or base.get("scenario") or (EXTERNAL if named_env else "navigation"),
+        preset=chosen_preset,
+        scenario=chosen_scenario,
         base={k: v for k, v in base.items() if k not in ("preset", "scenario")},
         overrides=merged,
     )
@@ -70,7 +78,11 @@ def run_training(
 
     ``env``: train on a third-party PettingZoo ParallelEnv, ``"module:callable"`` (e.g.
     ``"mpe2.simple_spread_v4:parallel_env"``) or an importable callable; its keyword arguments go in
-    ``overrides={"env_kwargs.KEY": VALUE}`` (see :mod:`macph.envs.external`)."""
+    ``overrides={"env_kwargs.KEY": VALUE}`` (see :mod:`macph.envs.external`).
+
+    ``out`` must be a new path, an empty folder or this run's own directory; ``overwrite`` moves anything else
+    there to a dated sibling first (:meth:`macph.training.run_dir.RunDirectory.claim`)."""
+    out, resume = check_out_text("--out", out), check_out_text("--resume", resume)
     if resume is not None:
         if env is not None:
             raise ConfigError("--resume rebuilds the env its config.yaml records; do not give --env")
@@ -93,7 +105,7 @@ def run_training(
 
             atomic_write_bytes(cfg_path, dump_config(trainer.cfg).encode())
         if trainer.state.episode >= cfg.episodes:
-            return DONE, run_dir
+            return trainer.finish(), run_dir
         return trainer.train(), run_dir
     cfg = resolve_train_config(preset, scenario, runs, episodes, seed, config_file, overrides, env)
     where = cfg.scenario if cfg.env is None else cfg.env.partition(":")[0].rsplit(".", 1)[-1]
@@ -140,17 +152,31 @@ def evaluate_run(run_dir: str | Path, episodes: int = 100, phase: int | None = N
     }
 
 
-def render_run(run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_index: int = 0) -> list[Path]:
-    """GIFs of one greedy episode per phase of a run's checkpoint (``episode-phase<k>.gif``)."""
-    from macph.envs.render import render_world, save_gif
+def render_run(
+    run_dir: str | Path, out_dir: str | Path, seed: int = 0, run_index: int = 0, overwrite: bool = False
+) -> list[Path]:
+    """GIFs of one greedy episode per phase of a run's checkpoint (``episode-phase<k>.gif``).
 
+    ``out_dir`` must be new, empty, a run directory, or a folder render wrote before
+    (:func:`macph.outdir.claim_output_folder`); ``overwrite`` moves anything else there to a dated sibling."""
     trainer = load_trainer(run_dir)
     cfg = trainer.cfg
     if not 0 <= run_index < cfg.runs:
         raise ConfigError(f"--run-index must be in 0..{cfg.runs - 1}, got {run_index}")
-    if cfg.env is not None:
-        return _render_external(trainer, Path(out_dir), seed, run_index)
-    out_dir = Path(out_dir)
+    out = check_out_text("--out", out_dir)
+    assert out is not None
+    log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    with output_folder(out, "--out", RENDER_NAMES, overwrite, log=log, run_dirs=True) as written:
+        render = _render_external if cfg.env is not None else _render
+        written += render(trainer, out, seed, run_index)
+    return written
+
+
+def _render(trainer: Trainer, out_dir: Path, seed: int, run_index: int) -> list[Path]:
+    """``episode-phase<k>.gif``: one greedy episode of a built-in scenario per phase."""
+    from macph.envs.render import render_world, save_gif
+
+    cfg = trainer.cfg
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for ph in range(len(cfg.resolved_change_points) + 1):

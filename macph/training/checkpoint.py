@@ -25,7 +25,15 @@ from typing import IO, Any, cast
 import numpy as np
 import torch
 
-from macph.rundir import _fsync_dir, atomic_write_bytes  # noqa: F401 - atomic_write_bytes: re-exported
+from macph import rundir
+from macph.rundir import (  # noqa: F401 - atomic_write_bytes: re-exported
+    _discard,
+    _fsync_dir,
+    atomic_write_bytes,
+    deferred_signals,
+    temp_path,
+    write_error,
+)
 
 MAGIC = b"MACPHCK\x00"
 FORMAT_VERSION = 2
@@ -41,17 +49,29 @@ class CheckpointError(RuntimeError):
 
 
 class _HashingWriter:
-    """File wrapper that hashes what passes through (so a large payload is never held twice)."""
+    """File wrapper that hashes what passes through (so a large payload is never held twice).
+
+    ``torch.save`` turns any exception of ``write`` (a full disk, an interruption) into a RuntimeError
+    that does not say why; ``failure`` keeps the original, so the caller can report or re-raise it."""
 
     def __init__(self, fh) -> None:  # noqa: ANN001
         self.fh, self.sha = fh, hashlib.sha256()
+        self.failure: BaseException | None = None
 
     def write(self, data) -> int:  # noqa: ANN001
-        self.sha.update(data)
-        return self.fh.write(data)
+        try:
+            self.sha.update(data)
+            return self.fh.write(data)
+        except BaseException as exc:
+            self.failure = exc
+            raise
 
     def flush(self) -> None:
-        self.fh.flush()
+        try:
+            self.fh.flush()
+        except BaseException as exc:
+            self.failure = exc
+            raise
 
 
 class _OffsetReader(io.RawIOBase):
@@ -112,21 +132,53 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
 
     The payload streams to the temporary file through a hash, so a checkpoint with gigabytes of
     replay buffer never needs a second copy in memory.
+
+    Any failure (``torch.save``'s RuntimeError included) raises :class:`macph.rundir.WriteError` naming
+    the file and the cause, after removing the temporary file: the previous checkpoint (and ``.prev``)
+    are then as they were. An interruption (Ctrl-C, SIGTERM) during the write is re-raised after the same
+    clean-up; the two renames at the end run with those signals deferred, so a checkpoint is never
+    left half renamed.
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(MAGIC + struct.pack("<I", FORMAT_VERSION) + bytes(32))
-        writer = _HashingWriter(fh)
-        torch.save(to_storable(state), cast(IO[bytes], writer))  # torch.save only calls write and flush
-        fh.seek(len(MAGIC) + 4)
-        fh.write(writer.sha.digest())
-        fh.flush()
-        os.fsync(fh.fileno())
-    if path.exists():
-        os.replace(path, path.with_name(path.name + ".prev"))
-    os.replace(tmp, path)
+    tmp = temp_path(path)
+    existed = path.exists()
+    writer: _HashingWriter | None = None
+    try:
+        with rundir.open_for_write(tmp) as fh:  # through the module: one place for fault injection
+            fh.write(MAGIC + struct.pack("<I", FORMAT_VERSION) + bytes(32))
+            writer = _HashingWriter(fh)
+            torch.save(to_storable(state), cast(IO[bytes], writer))  # torch.save only calls write and flush
+            fh.seek(len(MAGIC) + 4)
+            fh.write(writer.sha.digest())
+            fh.flush()
+            os.fsync(fh.fileno())
+        with deferred_signals():
+            if path.exists():
+                os.replace(path, path.with_name(path.name + ".prev"))
+            os.replace(tmp, path)
+    except BaseException as exc:
+        _discard(tmp)
+        cause = _cause(exc, writer.failure if writer is not None else None)
+        if not isinstance(cause, Exception):  # an interruption: not a write failure
+            raise cause from None
+        raise write_error(path, cause, existed) from exc
     _fsync_dir(path.parent)
+
+
+def _cause(exc: BaseException, failure: BaseException | None) -> BaseException:
+    """What really stopped a save: torch.save turns an exception raised in its Python callbacks (our writer's
+    OSError, an interruption raised by a signal handler) into a RuntimeError whose context is the original.
+    An interruption wins, then the first OSError, else ``exc`` itself."""
+    chain, seen = [], set()
+    for e in (exc, failure):
+        while e is not None and id(e) not in seen:
+            seen.add(id(e))
+            chain.append(e)
+            e = e.__cause__ or e.__context__
+    for e in chain:
+        if not isinstance(e, Exception):
+            return e
+    return next((e for e in chain if isinstance(e, OSError)), exc)
 
 
 def _read(path: Path) -> dict[str, Any]:

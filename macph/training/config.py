@@ -10,7 +10,7 @@ import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_type_hints
 
 import yaml
 
@@ -19,6 +19,7 @@ from macph.configs import (
     ITEMS,
     ConfigError,
     DuplicateKeyError,
+    check_value,
     dump_yaml,
     from_dict,
     load_yaml,
@@ -210,6 +211,7 @@ class TrainConfig:
         if isinstance(self.phases, (str, bytes, dict)) or not isinstance(self.phases, (tuple, list)):
             raise ConfigError(f"phases must be a list of mappings of Phase fields, got {self.phases!r}")
         valid = [f.name for f in dataclasses.fields(Phase)]
+        hints = get_type_hints(Phase)
         built = []
         for k, d in enumerate(self.phases):
             if not isinstance(d, dict):
@@ -217,8 +219,10 @@ class TrainConfig:
             for key in d:
                 if key not in valid:
                     raise ConfigError(f"phases[{k}] has unknown key {key!r}; valid keys: {', '.join(valid)}")
+            # each value's type first, from Phase's annotations (so a new Phase field is checked too), then Phase's rules
+            typed = {key: check_value(v, hints[key], f"phases[{k}].{key}") for key, v in d.items()}
             try:
-                built.append(Phase.from_dict(d))
+                built.append(Phase.from_dict(typed))
             except (ValueError, TypeError) as exc:
                 raise ConfigError(f"phases[{k}]: {exc}") from None
         cps = self.resolved_change_points
@@ -534,6 +538,25 @@ def read_yaml(path: str | Path) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f"config file {path} must hold a mapping of config keys, got {type(data).__name__}")
     return data
+
+
+def expand_dotted(data: dict, source: str) -> dict:
+    """A config file's mapping with its dotted keys (``learner.replay.capacity: 2000``) nested like the others;
+    a field given both ways is refused (YAML would otherwise keep one silently)."""
+    out: dict = {k: v for k, v in data.items() if not (isinstance(k, str) and "." in k)}
+    for key, value in data.items():
+        if not (isinstance(key, str) and "." in key):
+            continue
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{source}: {key}: {part} is not a group of fields")
+        if parts[-1] in node:
+            raise ConfigError(f"{source}: {key} is given twice (dotted and nested)")
+        node[parts[-1]] = value
+    return out
 
 
 def dump_config(cfg: TrainConfig) -> str:

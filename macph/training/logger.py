@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from macph.metrics.teams import teams
-from macph.rundir import EVALS, TENSORBOARD, atomic_write_bytes
+from macph.rundir import EVALS, TENSORBOARD, RunDirError, append_bytes, atomic_write_bytes
 
 if TYPE_CHECKING:  # imported when the first TensorBoard point is written
     from torch.utils.tensorboard import SummaryWriter
@@ -85,13 +85,14 @@ class RunLogger:
     def append(
         self, ep: int, per_run: np.ndarray, greedy: np.ndarray | None, agent_block: np.ndarray | None = None
     ) -> None:
+        """Add the evaluation point's row (the header first, to a new file), whole or not at all."""
         path = self.out / EVALS
-        new = not path.exists()
-        with open(path, "a", newline="") as fh:
-            w = csv.writer(fh)
-            if new:
-                w.writerow(self.header())
-            w.writerow(self.row(ep, per_run, greedy, agent_block))
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        if not path.exists():
+            w.writerow(self.header())
+        w.writerow(self.row(ep, per_run, greedy, agent_block))
+        append_bytes(path, buf.getvalue().encode())
 
     def rewrite(self, returns: np.ndarray, episodes_done: int, agent_returns: np.ndarray | None = None) -> None:
         """Rebuild evals.csv from ``returns [R, episodes]`` (and ``agent_returns [R, episodes, N]`` for the team
@@ -100,9 +101,16 @@ class RunLogger:
         path = self.out / EVALS
         old: dict[int, list[str]] = {}
         if path.exists():
-            with open(path, newline="") as fh:
-                rows = list(csv.reader(fh))
-            old = {int(r[0]): r for r in rows[1:] if r and r[0].isdigit()}
+            try:
+                rows = list(csv.reader(io.StringIO(path.read_bytes().decode("utf-8"), newline="")))
+            except UnicodeDecodeError as exc:
+                raise RunDirError(
+                    f"{path} is damaged: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+                    f"restore it, or delete it to rebuild it from the checkpoint (its greedy returns are then lost)"
+                ) from None
+            except csv.Error as exc:
+                raise RunDirError(f"{path} is damaged: not a CSV file ({exc}); restore or delete it") from None
+            old = {int(r[0]): r for r in rows[1:] if r and r[0].isascii() and r[0].isdigit()}
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(self.header())

@@ -42,6 +42,8 @@ from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
     INTERRUPTED,
     PAUSED,
     RUNNING,
+    SUMMARY,
+    read_status,
 )
 from macph.training.config import (
     TrainConfig,
@@ -50,9 +52,14 @@ from macph.training.config import (
 from macph.training.evaluation import evaluation_point, greedy_returns
 from macph.training.health import RunFailures
 from macph.training.logger import RunLogger
-from macph.training.memory import check_memory
-from macph.training.run_dir import SEED_DERIVATION, RunDirectory, agent_names  # noqa: F401 - SEED_DERIVATION: re-exported
-from macph.training.state import LoopState, missing_buffers_note, payload, progress, restore
+from macph.training.memory import check_memory, check_threads, logical_cores
+from macph.training.run_dir import (  # noqa: F401 - SEED_DERIVATION: re-exported
+    SEED_DERIVATION,
+    RunDirectory,
+    agent_names,
+    recorded_episodes,
+)
+from macph.training.state import LoopState, StopNow, missing_buffers_note, payload, progress, restore, signal_name
 from macph.training.summary import write_summary
 
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
@@ -163,10 +170,20 @@ class Trainer:
         if external is not None:  # padded actions and a shared actor: refused here, not in the learner
             action_mask(external.spec, cfg.runs, cfg.learner.agent_groups(external.spec.n_agents))
         check_memory(cfg, None if external is None else external.spec)
+        if not readonly:  # a restore only (eval, render) of a run trained on a bigger machine uses what is here
+            check_threads(cfg)
         device = resolve_device(cfg.device, readonly, self.log)
-        torch.set_num_threads(cfg.threads)
+        torch.set_num_threads(min(cfg.threads, logical_cores()))
         self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
-        resume = self.dir.claim(resume, overwrite)
+        try:  # a training that cannot start gives its lock back at once (not when it is garbage)
+            self._set_up(self.dir.claim(resume, overwrite), external, device)
+        except BaseException:
+            self.dir.release()
+            raise
+
+    def _set_up(self, resume: bool, external: ExternalVecEnv | None, device: torch.device) -> None:
+        """Build the world, learner, buffer and records of a claimed run directory (restored when ``resume``)."""
+        cfg = self.cfg
         self.env = make_env(cfg) if external is None else external
         self.spec = spec = self.env.spec
         self.learner = Learner(cfg.learner, spec, cfg.runs, seed=cfg.seed, device=device)
@@ -178,7 +195,12 @@ class Trainer:
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
         self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
         self.failures = RunFailures(cfg.runs, self.dir, _log_through(self))
-        self._stop = False
+        self._stop: int | None = None
+        """The signal (SIGINT, SIGTERM) that asked the training to stop at the next episode boundary."""
+        self._stopped_cleanly = False
+        """The interrupted training's checkpoint is written and said so."""
+        self._stopping_now = False
+        """A second signal stops the training at once (a third changes nothing)."""
         self.logger = RunLogger(
             self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard, agent_names_of(self)
         )
@@ -216,29 +238,52 @@ class Trainer:
         per_agent = saved.get("agent_returns", self.agent_returns[:, :0])  # older checkpoints lack it: NaN
         self.agent_returns[:, : per_agent.shape[1]] = per_agent
         self.failures.failed, self.logger.pending = got.failed, got.pending
-        if not got.buffers and self.state.steps > 0 and not self.readonly:
-            self.log(missing_buffers_note(self.cfg))
-            self.state.inexact_resumes.append(self.state.episode)
         if not self.readonly:  # the evaluation log after the checkpoint is rebuilt from the restored returns
             self.logger.rewrite(self.returns, self.state.episode, self.agent_returns)
+        left = self.state.episode < self.cfg.episodes  # a finished run resumed trains nothing: not inexact
+        if not got.buffers and self.state.steps > 0 and not self.readonly and left:
+            self.log(missing_buffers_note(self.cfg))
+            self.state.inexact_resumes.append(self.state.episode)
 
-    def _request_stop(self) -> None:
-        if self._stop:  # a second Ctrl-C stops at once
-            raise KeyboardInterrupt
-        self._stop = True
+    def _request_stop(self, signum: int) -> None:
+        """A stop signal (Ctrl-C, SIGTERM): stop at the next episode boundary; a second one stops at once (one
+        after the stop is complete changes nothing: the training is ending)."""
+        if self._stopped_cleanly or self._stopping_now:
+            return
+        if self._stop is not None:
+            self._stopping_now = True
+            raise StopNow(signum)
+        self._stop = signum
 
     def train(self, until: int | None = None) -> str:
         """Train until ``cfg.episodes`` (or stop early at episode ``until`` with a checkpoint).
 
-        Returns the status: done, interrupted (Ctrl-C), paused (``until`` reached) or failed (no run left)."""
+        Returns the status: done, interrupted (Ctrl-C or SIGTERM: a checkpoint at the episode boundary), paused
+        (``until`` reached) or failed (no run left). A second stop signal raises :class:`StopNow` at once
+        (after one line saying so): the last complete checkpoint is kept, and no temporary file. A training
+        that fails (a write that failed, a second signal) gives its lock back before it raises."""
+        try:
+            return self._train(until)
+        except BaseException:
+            self.release()
+            raise
+
+    def _train(self, until: int | None) -> str:
         cfg = self.cfg
         try:
             with progress(self.progress, cfg.episodes, self.state.episode, self._request_stop) as bar:
                 while self.state.episode < (cfg.episodes if until is None else min(until, cfg.episodes)):
-                    if self.failures.all_failed or self._stop:
+                    if self.failures.all_failed or self._stop is not None:
                         return self._stopped()
                     self._episode()
                     self._after_episode(bar)
+        except StopNow as exc:
+            self.log(
+                f"interrupted again ({signal_name(exc.signum)}): stopped at once, keeping the last complete "
+                f"checkpoint. Continue with: macph train --resume {self.out}"
+            )
+            exc.reported = True
+            raise
         finally:
             self.logger.close()
         if self.state.episode < cfg.episodes:
@@ -249,6 +294,21 @@ class Trainer:
         returns, per_agent = recorded(self)
         write_summary(self.out, cfg, returns, self.timer, self.failed, per_agent, agent_names_of(self))
         return DONE  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
+
+    def finish(self) -> str:
+        """A restored training with nothing left to train: its records brought in step with its checkpoint where
+        a failed write left them behind (returns, meta.json, summary.md); returns its status."""
+        status = DONE if not self.failed else DONE_WITH_FAILED_RUNS
+        if (
+            recorded_episodes(self.out) != self.state.episode
+            or read_status(self.out) != status
+            or not (self.out / SUMMARY).exists()
+        ):
+            self.dir.write_returns(*recorded(self))
+            self._write_meta(status)
+            returns, per_agent = recorded(self)
+            write_summary(self.out, self.cfg, returns, self.timer, self.failed, per_agent, agent_names_of(self))
+        return DONE
 
     def _episode(self) -> None:
         """One episode of every run in lockstep: act, step, store, and update every ``update_every`` steps."""
@@ -326,8 +386,11 @@ class Trainer:
             return FAILED
         self.checkpoint()
         self._write_meta(INTERRUPTED)
+        by = f" ({signal_name(self._stop)})" if self._stop is not None else ""
+        self._stopped_cleanly = True
         self.log(
-            f"interrupted at episode {self.state.episode}; checkpoint written. Continue with: macph train --resume {self.out}"
+            f"interrupted{by} at episode {self.state.episode}; checkpoint written. Continue with: "
+            f"macph train --resume {self.out}"
         )
         return INTERRUPTED
 

@@ -22,18 +22,21 @@ import macph
 from macph.configs import ConfigError, from_dict
 from macph.learner import LearnerConfig
 from macph.metrics.teams import default_agent_names
+from macph.outdir import describe, listing, move_aside
 from macph.rundir import (
     AGENT_RETURNS,
     CHECKPOINT,
     CHECKPOINT_PREV,
     CONFIG,
     EVALS,
+    LOCK,
     META,
     RETURNS,
     RunDirError,
     acquire_lock,
     atomic_write_bytes,
     has_checkpoint,
+    remove_stale_temp_files,
 )
 from macph.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from macph.training.config import (
@@ -45,7 +48,7 @@ from macph.training.config import (
     training_identity,
 )
 
-__all__ = ["RunDirectory", "SEED_DERIVATION"]
+__all__ = ["RunDirectory", "SEED_DERIVATION", "OutState", "out_state"]
 
 SEED_DERIVATION = (
     "all randomness derives from base_seed: world w (= run r, or r*E+e with E worlds per run) draws from a "
@@ -73,6 +76,53 @@ def _check_out_path(out: Path) -> None:
             break
 
 
+class OutState:
+    """What a would-be run directory holds (:func:`out_state`)."""
+
+    NEW = "new"
+    """Nothing there yet."""
+    EMPTY = "empty"
+    """An empty folder (a lock and temporary files of killed writers do not count)."""
+    THIS_RUN = "this run"
+    """This run's config.yaml, no checkpoint: it stopped (or was cut) before one; it starts again."""
+    THIS_RUN_CHECKPOINT = "this run, checkpointed"
+    """This run with a checkpoint: continue it with --resume."""
+    OTHER_RUN = "another run"
+    """A config.yaml of a different (or unreadable) run."""
+    FOREIGN = "not a run"
+    """Files, but no config.yaml: not the project's."""
+
+
+def out_state(out: Path, cfg: TrainConfig) -> str:
+    """What ``out`` holds for a training of ``cfg`` (an :class:`OutState` value); writes nothing."""
+    if not out.exists():
+        return OutState.NEW
+    if not listing(out):
+        return OutState.EMPTY
+    cfg_path = out / CONFIG
+    if not cfg_path.is_file():
+        return OutState.FOREIGN
+    try:
+        existing = load_config(cfg_path)
+    except ConfigError:
+        return OutState.OTHER_RUN
+    if training_identity(existing) != training_identity(cfg):
+        return OutState.OTHER_RUN
+    return OutState.THIS_RUN_CHECKPOINT if has_checkpoint(out) else OutState.THIS_RUN
+
+
+def recorded_episodes(out: Path) -> int | None:
+    """Episodes ``out/returns.npy`` records (None: no such file; -1: unreadable)."""
+    path = out / RETURNS
+    if not path.exists():
+        return None
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        return int(arr.shape[1]) if arr.ndim == 2 else -1
+    except (OSError, ValueError, EOFError):
+        return -1
+
+
 def _differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, Any, Any]]:
     """Dotted keys where two nested dicts differ, with both values."""
     out = []
@@ -97,51 +147,85 @@ class RunDirectory:
     def claim(self, resume: bool, overwrite: bool) -> bool:
         """Check and claim the directory; returns whether there is a checkpoint to restore.
 
-        A directory that holds a run's config but no checkpoint yet (refused, failed or killed before its
-        first checkpoint) has nothing to lose: training it again, or resuming it, starts it from scratch
-        with a note instead of refusing."""
+        ``out`` must be new, empty or this run's (its config.yaml records this run); anything else is refused
+        naming what is there, unless ``overwrite``, which moves the old contents to a dated sibling
+        (:func:`macph.outdir.move_aside`). A directory that holds this run but no checkpoint starts it from
+        scratch with a note (so does ``resume`` there); records it holds from an earlier start (a
+        ``returns.npy`` whose checkpoints are gone) are moved aside first, never deleted."""
         _check_out_path(self.out)
         cfg_path = self.out / CONFIG
         if resume and has_checkpoint(self.out):
             self._take_lock()
+            self._clean()
             return True
         if resume and not cfg_path.exists():
             raise RunDirError(f"--resume: {self.out} holds no run to resume (no config.yaml)")
         if self.readonly:
             raise RunDirError(f"{self.out} holds no checkpoint yet")
-        if resume:
-            self.log(f"note: {self.out} has no checkpoint yet (stopped before its first one); starting it from scratch")
-        elif cfg_path.exists() and not overwrite:
-            try:
-                existing = load_config(cfg_path)
-            except ConfigError:
-                existing = None
-            if existing is None or training_identity(existing) != training_identity(self.cfg):
-                raise RunDirError(
-                    f"{self.out} already holds a different run; pass --overwrite to replace it "
-                    f"or --resume to continue it"
-                )
-            if has_checkpoint(self.out):
-                raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
-            self.log(f"note: {self.out} holds this run without a checkpoint yet; starting it from scratch")
+        state = OutState.THIS_RUN if resume else out_state(self.out, self.cfg)
+        if not overwrite:
+            self._refuse(state)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise RunDirError(f"cannot create the run directory {self.out}: {exc.strerror}") from None
         self._take_lock()
-        for name in (CHECKPOINT, CHECKPOINT_PREV, RETURNS, AGENT_RETURNS, EVALS, META):
-            (self.out / name).unlink(missing_ok=True)
+        if state != OutState.FOREIGN:  # the project's own folder: its stale temporary files go first
+            self._clean()
+        if overwrite and state not in (OutState.NEW, OutState.EMPTY):
+            moved = move_aside(self.out, keep=(LOCK,))
+            self.log(f"note: --overwrite: moved the previous contents of {self.out} to {moved}")
+        elif state == OutState.THIS_RUN:
+            self._restart(resume)
+        self._clean()
         atomic_write_bytes(cfg_path, dump_config(self.cfg).encode())
         return False
+
+    def _refuse(self, state: str) -> None:
+        """Raise the refusal of a training into a directory in ``state`` without ``--overwrite`` (if any)."""
+        if state == OutState.OTHER_RUN:
+            raise RunDirError(
+                f"{self.out} already holds a different run; pass --overwrite to move it to a dated sibling "
+                f"or --resume to continue it"
+            )
+        if state == OutState.THIS_RUN_CHECKPOINT:
+            raise RunDirError(f"{self.out} already holds this run; use --resume to continue it or --overwrite")
+        if state == OutState.FOREIGN:
+            raise RunDirError(
+                f"--out {self.out} is not empty and holds no run ({describe(listing(self.out))}); train into a "
+                f"new or empty folder, or pass --overwrite to move its contents to a dated sibling "
+                f"({self.out.name}.old-<date>)"
+            )
+
+    def _restart(self, resume: bool) -> None:
+        """Start this run again in its own directory, which holds no checkpoint (the lock is held)."""
+        episodes = recorded_episodes(self.out)
+        why = "--resume: " if resume else ""
+        if episodes is None:  # stopped before its first checkpoint: what it wrote is superseded
+            self.log(
+                f"note: {why}{self.out} has no checkpoint yet (stopped before its first one); starting it from scratch"
+            )
+            for name in (RETURNS, AGENT_RETURNS, EVALS, META):
+                (self.out / name).unlink(missing_ok=True)
+            return
+        recorded = "unreadable records" if episodes < 0 else f"records of {episodes:,} episodes"
+        moved = move_aside(self.out, keep=(LOCK, CONFIG), copy=(CONFIG,))
+        self.log(
+            f"note: {why}{self.out} holds {recorded} ({RETURNS}) but its checkpoints ({CHECKPOINT}, "
+            f"{CHECKPOINT_PREV}) are missing, so it cannot continue: starting it from scratch; the old records "
+            f"were moved to {moved}"
+        )
 
     def _take_lock(self) -> None:
         if not self._want_lock:
             return
         self._lock = acquire_lock(self.out)
-        # temporary files a killed writer left (.<name>.tmp<PID>): with the lock held, none is live
-        for tmp in self.out.glob(".*.tmp*"):
-            if tmp.is_file():
-                tmp.unlink(missing_ok=True)
+
+    def _clean(self) -> None:
+        """Remove the temporary files killed writers left (``.<name>.tmp<PID>``): with the lock held, none
+        is live, and none blocks this training."""
+        if self._lock is not None:
+            remove_stale_temp_files(self.out, every=True)
 
     def release(self) -> None:
         """Give up the lock (also happens when the process ends)."""

@@ -7,6 +7,7 @@ import contextlib
 import pickle
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,7 +18,48 @@ from macph.configs import to_dict
 from macph.envs.external import ExternalVecEnv
 from macph.envs.vec_env import WorldState
 
-__all__ = ["LoopState", "Restored", "missing_buffers_note", "payload", "restore", "progress"]
+__all__ = [
+    "STOP_SIGNALS",
+    "LoopState",
+    "Restored",
+    "StopNow",
+    "last_stop_signal",
+    "missing_buffers_note",
+    "payload",
+    "progress",
+    "restore",
+    "signal_name",
+]
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""The signals that stop a training cleanly: Ctrl-C, and what schedulers, ``timeout``, Docker and Slurm send."""
+
+
+class StopNow(KeyboardInterrupt):
+    """A second stop signal during a training: it stops at once (its writes remove their temporary files,
+    the last complete checkpoint stays). ``reported``: the trainer already said so."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal_name(signum))
+        self.signum = signum
+        self.reported = False
+
+
+def signal_name(signum: int) -> str:
+    """``SIGTERM`` for 15, ..."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+_last_signal: list[int] = []
+
+
+def last_stop_signal() -> int | None:
+    """The stop signal the last training in this process received (None: none); the CLI's exit status is
+    128 + it."""
+    return _last_signal[-1] if _last_signal else None
 
 
 @dataclass
@@ -103,17 +145,27 @@ def missing_buffers_note(cfg: Any) -> str:
 
 
 @contextlib.contextmanager
-def progress(show: bool, total: int, initial: int, on_interrupt: Callable[[], None]) -> Iterator[Any]:
-    """A tqdm bar (or None) for the training's episodes, with Ctrl-C routed to ``on_interrupt`` meanwhile."""
-    old = signal.signal(signal.SIGINT, lambda signum, frame: on_interrupt())
-    bar = None
-    if show:
-        from tqdm import tqdm
+def progress(show: bool, total: int, initial: int, on_signal: Callable[[int], None]) -> Iterator[Any]:
+    """A tqdm bar (or None) for the training's episodes, with Ctrl-C and SIGTERM routed to ``on_signal(signum)``
+    meanwhile (in the main thread; elsewhere signals keep their handlers)."""
 
-        bar = tqdm(total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr)
+    def handler(signum: int, frame: Any) -> None:
+        _last_signal.append(signum)
+        on_signal(signum)
+
+    old: dict[int, Any] = {}
+    _last_signal.clear()
+    if threading.current_thread() is threading.main_thread():
+        old = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    bar = None
     try:
+        if show:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr)
         yield bar
     finally:
-        signal.signal(signal.SIGINT, old)
+        for s, h in old.items():
+            signal.signal(s, h)
         if bar is not None:
             bar.close()

@@ -40,7 +40,8 @@ def summary_text(
         "",
     ]
     every = cfg.eval_every
-    pts = eval_points(returns, every)
+    # no point yet when every block is longer than the training (eval_every may be any 64-bit integer)
+    pts = eval_points(returns, every) if every <= done else np.zeros((returns.shape[0], 0))
     m = WINDOWS.get(cfg.base_scenario, 40)
     with np.errstate(all="ignore"):
         if pts.shape[1]:

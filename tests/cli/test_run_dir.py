@@ -121,7 +121,7 @@ def test_a_directory_without_a_checkpoint_restarts(tmp_path: Path) -> None:
 
 def test_every_run_diverging_is_a_failure_not_an_interruption(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    res = _train(run, "--set", "learner.lr=.inf", episodes=12)
+    res = _train(run, "--set", "learner.lr=1e38", episodes=12)  # finite, but the first update overflows
     assert res.exit_code == 3, res.output
     assert "interrupted" not in res.output and "every run stopped" in res.output
     assert "last-good" not in res.output or (run / "checkpoint.run0-last-good.pt").exists()
