@@ -18,6 +18,7 @@ RANK = {
     "configs": 0,
     "provenance": 0,
     "rundir": 0,
+    "outdir": 1,
 }
 """A layer may import only layers of lower rank (and itself); learner and envs never meet."""
 
