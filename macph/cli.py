@@ -40,10 +40,15 @@ def _one_line(msg: object) -> str:
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    from macph.rundir import RunDirError
-    from macph.training.checkpoint import CheckpointError
-
-    return (*USER_ERRORS, CheckpointError, RunDirError, OSError)
+    """The exceptions that are the user's to fix. Evaluated while an exception propagates, an interruption
+    inside ``import torch`` included, so it imports nothing: an error of a module is one of its classes,
+    so that module is loaded already."""
+    found = []
+    for module, name in (("macph.rundir", "RunDirError"), ("macph.training.checkpoint", "CheckpointError")):
+        cls = getattr(sys.modules.get(module), name, None)
+        if cls is not None:
+            found.append(cls)
+    return (*USER_ERRORS, *found, OSError)
 
 
 def _out(flag: str, value: str | None) -> Path | None:
