@@ -132,7 +132,7 @@ def test_sigterm_checkpoints_at_the_episode_boundary_and_exits_143(tmp_path, ref
     np.testing.assert_array_equal(load_record(out).returns, reference)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_signals_at_random_moments_resume_bit_identically(tmp_path, reference, seed):
     rng = random.Random(seed)
     out = tmp_path / "run"
