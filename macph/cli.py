@@ -304,7 +304,7 @@ def compare(
     also_b: list[Path] = typer.Option([], "--also-b", help="The same for B."),
 ) -> None:
     try:
-        from macph.experiments.compare import compare_scores, format_comparison, load_pooled_record, record_scores
+        from macph.experiments.compare import all_scores, compare_scores, format_comparison, load_pooled_record
 
         if reps < 100:
             raise ValueError(f"--reps must be >= 100, got {reps}")
@@ -312,7 +312,7 @@ def compare(
             raise ValueError(f"--window must be at least 1 evaluation point, got {window}")
         rec_a = load_pooled_record([run_a, *also_a])  # both sides read first: a missing B is named as such
         rec_b = load_pooled_record([run_b, *also_b])
-        a, b = record_scores(rec_a, window), record_scores(rec_b, window)
+        a, b = all_scores(rec_a, window), all_scores(rec_b, window)
         if rec_a.scenario != rec_b.scenario:
             raise ValueError(f"{run_a} is {rec_a.scenario} and {run_b} is {rec_b.scenario}: not comparable")
         name_a = " + ".join(str(p) for p in (run_a, *also_a)) + (f" ({rec_a.runs} runs)" if also_a else "")
@@ -371,6 +371,29 @@ def claims(
         path = write_reproduction(
             out, results, v1, more_runs, overwrite=overwrite, log=lambda msg: typer.echo(msg, err=True)
         )
+    except _user_errors() as exc:
+        _fail(exc)
+    typer.echo(str(path))
+
+
+@app.command(
+    help="ADAPTATION.md: the adaptation study on the change suite, every method's metrics with 95% CIs, verdicts "
+    "against MADDPG and the command behind each row."
+)
+def adaptation(
+    results: Path = typer.Argument(
+        Path("results/scale1"), help="Folder holding the suite-navigation/ and suite-communication/ protocol runs."
+    ),
+    out: Path = typer.Option(
+        Path("ADAPTATION.md"), help="File to (re)write; its text above the generated marker is kept."
+    ),
+) -> None:
+    try:
+        from macph.experiments.adaptation_claims import write_adaptation
+
+        if not results.is_dir():
+            raise ValueError(f"{results} is not a folder of protocol runs")
+        path = write_adaptation(out, results)
     except _user_errors() as exc:
         _fail(exc)
     typer.echo(str(path))

@@ -19,7 +19,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from macph.learner.kernels import ACTIVATIONS, mlp_forward_fast, mlp_forward_layer_norm
+from macph.learner.kernels import (
+    ACTIVATIONS,
+    mlp_forward_fast,
+    mlp_forward_layer_norm,
+)
 
 __all__ = ["layer_sizes", "init_mlp", "mlp_forward", "run_generators", "derived_seed"]
 
@@ -102,4 +106,5 @@ def mlp_forward(
     if layer_norm:
         return mlp_forward_layer_norm(parts, params, activation)
     mixed = matmul_dtype is not None and parts[0].shape[1] > 64  # acting-sized inputs stay float32
-    return mlp_forward_fast(parts, params, activation, matmul_dtype if mixed else None)
+    # compiled regions take plain ops: inductor fuses bias, activation and casts itself
+    return mlp_forward_fast(parts, params, activation, matmul_dtype if mixed else None, torch.compiler.is_compiling())
