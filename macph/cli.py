@@ -384,15 +384,24 @@ def adaptation(
     results: Path = typer.Argument(
         Path("results/scale1"), help="Folder holding the suite-navigation/ and suite-communication/ protocol runs."
     ),
-    out: Path = typer.Option(
-        Path("ADAPTATION.md"), help="File to (re)write; its text above the generated marker is kept."
+    out_: str = typer.Option(
+        "ADAPTATION.md",
+        "--out",
+        help="File to (re)write: new, or one holding the generated marker (its text above the marker is kept).",
+    ),
+    overwrite: bool = typer.Option(
+        False, help="Write --out although it lacks the generated marker: the old file moves to a dated sibling."
     ),
 ) -> None:
+    out = _out("--out", out_)
+    assert out is not None
     try:
-        from macph.experiments.adaptation_claims import write_adaptation
+        from macph.experiments.adaptation_claims import MARKER, write_adaptation
+        from macph.outdir import claim_output_file
 
         if not results.is_dir():
             raise ValueError(f"{results} is not a folder of protocol runs")
+        claim_output_file(out, "--out", MARKER, overwrite, log=lambda msg: typer.echo(msg, err=True))
         path = write_adaptation(out, results)
     except _user_errors() as exc:
         _fail(exc)

@@ -22,6 +22,7 @@ from macph.experiments.compare import run_scores
 from macph.experiments.protocols import PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
 from macph.metrics.intervals import Interval, compare, interval
+from macph.rundir import atomic_write_bytes
 
 __all__ = ["MARKER", "Cell", "render_adaptation", "write_adaptation"]
 
@@ -254,5 +255,5 @@ def write_adaptation(path: str | Path, root: str | Path) -> Path:
         text = path.read_text(encoding="utf-8")
         if MARKER in text:
             head = text.split(MARKER)[0]
-    path.write_text(head + MARKER + "\n\n" + render_adaptation(root), encoding="utf-8")
+    atomic_write_bytes(path, (head + MARKER + "\n\n" + render_adaptation(root)).encode("utf-8"))
     return path

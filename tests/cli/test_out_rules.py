@@ -212,6 +212,22 @@ def test_claims_refuses_a_file_it_did_not_write(tmp_path):
     assert moved.read_text() == "my notes, no marker" and MARKER in notes.read_text()
 
 
+def test_adaptation_refuses_a_file_it_did_not_write(tmp_path):
+    from macph.experiments.adaptation_claims import MARKER
+
+    results = tmp_path / "results"
+    results.mkdir()
+    notes = tmp_path / "NOTES.md"
+    notes.write_text("my notes, no marker")
+    _one_error(runner.invoke(app, ["adaptation", str(results), "--out", str(notes)]), "NOTES.md", "marker")
+    assert notes.read_text() == "my notes, no marker"
+    _one_error(runner.invoke(app, ["adaptation", str(results), "--out", ""]), "is empty")
+    res = runner.invoke(app, ["adaptation", str(results), "--out", str(notes), "--overwrite"])
+    assert res.exit_code == 0, res.output
+    (moved,) = _siblings(notes)
+    assert moved.read_text() == "my notes, no marker" and MARKER in notes.read_text()
+
+
 def test_reproduce_refuses_foreign_job_folders_before_any_training(tmp_path):
     from macph.experiments.protocols import PROTOCOLS
 
