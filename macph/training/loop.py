@@ -174,16 +174,8 @@ class Trainer:
             check_threads(cfg)
         device = resolve_device(cfg.device, readonly, self.log)
         torch.set_num_threads(min(cfg.threads, logical_cores()))
-        self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
-        try:  # a training that cannot start gives its lock back at once (not when it is garbage)
-            self._set_up(self.dir.claim(resume, overwrite), external, device)
-        except BaseException:
-            self.dir.release()
-            raise
-
-    def _set_up(self, resume: bool, external: ExternalVecEnv | None, device: torch.device) -> None:
-        """Build the world, learner, buffer and records of a claimed run directory (restored when ``resume``)."""
-        cfg = self.cfg
+        # the world, learner and buffer next, still before the directory is touched: what they refuse (a
+        # phase the scenario cannot have, a learner option) leaves nothing behind
         self.env = make_env(cfg) if external is None else external
         self.spec = spec = self.env.spec
         self.learner = Learner(cfg.learner, spec, cfg.runs, seed=cfg.seed, device=device)
@@ -191,6 +183,16 @@ class Trainer:
         self.buffer = make_buffer(
             cfg.learner.replay, cfg.runs, spec.n_agents, spec.obs_dim, spec.act_dim, seed=cfg.seed, groups=groups
         )
+        self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
+        try:  # a training that cannot start gives its lock back at once (not when it is garbage)
+            self._set_up(self.dir.claim(resume, overwrite))
+        except BaseException:
+            self.dir.release()
+            raise
+
+    def _set_up(self, resume: bool) -> None:
+        """The records of a claimed run directory (restored from its checkpoint when ``resume``)."""
+        cfg, spec = self.cfg, self.spec
         self.state = LoopState()
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
         self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
