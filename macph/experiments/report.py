@@ -49,6 +49,7 @@ from macph.experiments.tables import (
     world_label,
 )
 from macph.metrics.intervals import Interval
+from macph.rundir import atomic_write_bytes
 
 __all__ = [
     "SWEEP_KEYS",
@@ -611,5 +612,5 @@ def write_report(
         images["figure5"] = p.name
         written.append(p)
     md = out / "report.md"
-    md.write_text(render_markdown(groups, images, fractions, title), encoding="utf-8")
+    atomic_write_bytes(md, render_markdown(groups, images, fractions, title).encode("utf-8"))
     return [md, *written]
