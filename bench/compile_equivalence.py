@@ -77,22 +77,42 @@ def _max_rel(a: torch.Tensor, b: torch.Tensor) -> float:
     return float((a - b).abs().max()) / scale if scale > 0 else float((a - b).abs().max())
 
 
-def same_state(preset: str, scenario: str, R: int, updates: int, batch: int, fill: int) -> tuple[float, float]:
-    """Check 1: the largest relative difference of the statistics and of the gradients over ``updates`` updates."""
+def same_state(
+    preset: str, scenario: str, R: int, updates: int, batch: int, fill: int, pair: str
+) -> tuple[float, float, float]:
+    """Check 1: the largest relative difference of the statistics, the critic gradients and the actor gradients
+    over ``updates`` updates, each from the same state, for ``pair`` (``compiled``: eager vs compiled;
+    ``narrow``: eager vs eager with the narrow matmuls computed plainly, a pure rounding change). The actor's
+    gradient is taken after the critic's Adam step, so it also carries that step's amplification of rounding."""
+    from macph.learner import kernels
+
     spec = SPECS[scenario]
-    cfgs = [make_preset(preset, batch_size=batch, replay={"capacity": fill}, compile=c) for c in (False, True)]
+    cfgs = [
+        make_preset(preset, batch_size=batch, replay={"capacity": fill}, compile=pair == "compiled" and k == 1)
+        for k in range(2)
+    ]
     bufs = [filled_buffer(cfgs[0], spec, R, fill) for _ in cfgs]
-    eager, comp = (Learner(c, spec, R, seed=7) for c in cfgs)
-    worst_stat = worst_grad = 0.0
-    for u in range(updates):
-        comp.load_state_dict(eager.state_dict())
-        bufs[1].load_state_dict(bufs[0].state_dict())
-        s0, s1 = eager.update(bufs[0], 0.4 + 0.01 * u), comp.update(bufs[1], 0.4 + 0.01 * u)
-        worst_stat = max([worst_stat] + [_max_rel(s1[k].float(), s0[k].float()) for k in s0])
-        for p0, p1 in zip(eager.critic + eager.actor, comp.critic + comp.actor):
-            if p0.grad is not None:
-                worst_grad = max(worst_grad, _max_rel(p1.grad, p0.grad))
-    return worst_stat, worst_grad
+    a, b = (Learner(c, spec, R, seed=7) for c in cfgs)
+    worst = [0.0, 0.0, 0.0]
+    narrow = kernels.NARROW
+    try:
+        for u in range(updates):
+            b.load_state_dict(a.state_dict())
+            bufs[1].load_state_dict(bufs[0].state_dict())
+            for p in a.critic + a.actor + b.critic + b.actor:  # compare this update's gradients only
+                p.grad = None
+            s0 = a.update(bufs[0], 0.4 + 0.01 * u)
+            kernels.NARROW = 0 if pair == "narrow" else narrow
+            s1 = b.update(bufs[1], 0.4 + 0.01 * u)
+            kernels.NARROW = narrow
+            worst[0] = max([worst[0]] + [_max_rel(s1[k].float(), s0[k].float()) for k in s0])
+            for i, (pa, pb) in enumerate(((a.critic, b.critic), (a.actor, b.actor))):
+                for p0, p1 in zip(pa, pb):
+                    if p0.grad is not None and p1.grad is not None:
+                        worst[1 + i] = max(worst[1 + i], _max_rel(p1.grad, p0.grad))
+    finally:
+        kernels.NARROW = narrow
+    return worst[0], worst[1], worst[2]
 
 
 def free_running(preset: str, scenario: str, R: int, updates: int, batch: int, fill: int, pair: str) -> float:
@@ -132,18 +152,24 @@ def main() -> None:
     torch.set_num_threads(a.threads)
     print(f"R={a.runs}, B={a.batch}, {a.updates} updates, torch {torch.__version__}; max |a - b| / max |b| per tensor")
     print(
-        "| preset | scenario | same state: statistics | same state: gradients | free: compiled vs eager | free: eager, narrow matmuls oriented vs plain |"
+        "| preset | scenario | pair | same state: statistics | same state: critic gradients | same state: actor "
+        "gradients | free running: parameters |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     worst = 0.0
     for scenario in a.scenarios.split(","):
         for preset in a.presets.split(","):
-            st, gr = same_state(preset, scenario, a.runs, a.updates, a.batch, a.fill)
-            fc = free_running(preset, scenario, a.runs, a.updates, a.batch, a.fill, "compiled")
-            fn = free_running(preset, scenario, a.runs, a.updates, a.batch, a.fill, "narrow")
-            worst = max(worst, st, gr)
-            print(f"| {preset} | {scenario} | {st:.1e} | {gr:.1e} | {fc:.1e} | {fn:.1e} |", flush=True)
-    print(f"\nsame state, largest: {worst:.1e} ({'within' if worst <= 1e-5 else 'OUTSIDE'} 1e-5)")
+            for pair, label in (
+                ("compiled", "compiled vs eager"),
+                ("narrow", "eager: oriented vs plain narrow matmuls"),
+            ):
+                st, cg, ag = same_state(preset, scenario, a.runs, a.updates, a.batch, a.fill, pair)
+                fr = free_running(preset, scenario, a.runs, a.updates, a.batch, a.fill, pair)
+                if pair == "compiled":
+                    worst = max(worst, st, cg)
+                print(f"| {preset} | {scenario} | {label} | {st:.1e} | {cg:.1e} | {ag:.1e} | {fr:.1e} |", flush=True)
+    verdict = "within" if worst <= 1e-5 else "OUTSIDE"
+    print(f"\ncompiled, same state, statistics and critic gradients, largest: {worst:.1e} ({verdict} 1e-5)")
 
 
 if __name__ == "__main__":
