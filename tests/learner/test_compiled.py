@@ -13,7 +13,7 @@ import torch
 from macph.learner import Learner, make_preset
 from macph.learner import compiled as compiled_mod
 from macph.spec import EnvSpec
-from tests.training.test_determinism import ATOL, RTOL, SNAPSHOT, _trace
+from tests.training.test_determinism import ATOL, RTOL, SNAPSHOT
 
 SPEC = EnvSpec(n_agents=2, obs_dim=6, act_heads=(3, 2))
 
@@ -45,7 +45,9 @@ def _run(cfg, updates: int = 4) -> tuple[Learner, list[dict]]:
 
 
 def test_without_a_compiler_the_update_runs_eager_with_one_warning(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("CXX", "/nonexistent/g++")
+    # no compiler on the PATH (inductor's own choice, read once per process, is left alone)
+    monkeypatch.delenv("CXX", raising=False)
+    monkeypatch.setattr(compiled_mod.shutil, "which", lambda name: None)
     cfg = make_preset("macph", batch_size=16, hidden=8, replay={"capacity": 300, "recent": 4})
     with pytest.warns(RuntimeWarning, match="no C\\+\\+ compiler found") as caught:
         L, _ = _run(make_preset("macph", batch_size=16, hidden=8, replay={"capacity": 300, "recent": 4}, compile=True))
@@ -85,8 +87,29 @@ def test_the_compiled_twin_of_the_determinism_snapshot(tmp_path: Path) -> None:
     obstacles): compiling every preset takes minutes, so the others are `make test-slow`'s."""
     if compiled_mod.compiler_problem(torch.device("cpu")) is not None:
         pytest.skip("no C++ compiler: the fallback is tested above")
-    key = "macph/communication-ns"
-    trace = _trace("macph", "communication-ns", tmp_path, **{"learner.compile": True})
+    _compiled_twin("macph", "communication-ns", tmp_path)
+
+
+def _compiled_twin(preset: str, scenario: str, tmp: Path) -> None:
+    """The compiled training's trace against the eager snapshot, and proof that it did compile (a fallback to
+    eager would match the snapshot trivially)."""
+    from macph.training.config import build_config
+    from macph.training.loop import Trainer
+    from tests.training.test_determinism import TINY
+
+    over = {**TINY, "learner.compile": True}
+    if not scenario.endswith("-ns"):
+        over.pop("change_points")
+    trainer = Trainer(build_config(preset, scenario, overrides=over), tmp / "twin", progress=False, log=lambda m: None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # a fallback warns: fail instead
+        assert trainer.train(until=4) == "paused" and trainer.state.updates >= 3
+    fns = trainer.learner._fns
+    assert fns.compiled and fns.fallback is None and fns.compile_seconds > 0
+    L = trainer.learner
+    parts = [p.detach().reshape(-1) for p in L.actor + L.critic + L.actor_target + L.critic_target]
+    trace = np.concatenate([torch.cat(parts).numpy(), trainer.returns[:, :4].reshape(-1)])
+    key = f"{preset}/{scenario}"
     np.testing.assert_allclose(trace, np.load(SNAPSHOT)[key], rtol=RTOL, atol=ATOL, err_msg=key)
 
 
@@ -94,6 +117,4 @@ def test_the_compiled_twin_of_the_determinism_snapshot(tmp_path: Path) -> None:
 @pytest.mark.parametrize("preset", ["ddpg", "maddpg", "matd3", "mac", "map", "mah", "macph-td3"])
 @pytest.mark.parametrize("scenario", ["navigation", "communication-ns"])
 def test_the_compiled_twin_of_every_case(preset: str, scenario: str, tmp_path: Path) -> None:
-    key = f"{preset}/{scenario}"
-    trace = _trace(preset, scenario, tmp_path, **{"learner.compile": True})
-    np.testing.assert_allclose(trace, np.load(SNAPSHOT)[key], rtol=RTOL, atol=ATOL, err_msg=key)
+    _compiled_twin(preset, scenario, tmp_path)
