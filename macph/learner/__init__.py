@@ -1,12 +1,13 @@
 """The learner layer: batched networks, losses, exploration (Gumbel, APSN), the update, presets.
 
-Public API: :class:`LearnerConfig`, :class:`ApsnConfig`, the adaptation mechanisms' configs (:class:`ResetConfig`,
+Public API: :class:`LearnerConfig`, :class:`ApsnConfig`, :class:`ActionNoiseConfig`, the adaptation mechanisms' configs (:class:`ResetConfig`,
 :class:`ShrinkPerturbConfig`, :class:`RedoConfig`, :class:`EreConfig`, :class:`WeightDecayConfig`), :data:`PRESETS`,
 :func:`make_preset`, :class:`Learner`. Imports only ``macph.buffers`` (its batch type and ``ReplayConfig``), ``macph.spec``
 and torch.
 """
 
 from macph.learner.config import (
+    ActionNoiseConfig,
     ApsnConfig,
     EreConfig,
     LearnerConfig,
@@ -19,6 +20,7 @@ from macph.learner.learner import Learner
 from macph.learner.presets import PRESETS, make_preset
 
 __all__ = [
+    "ActionNoiseConfig",
     "ApsnConfig",
     "EreConfig",
     "LearnerConfig",

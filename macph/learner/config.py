@@ -14,6 +14,8 @@ Each switch is read in exactly one place:
 - ``replay``       -> ``macph.buffers.make_buffer`` (the learner only sees the batches)
 - ``share_params`` -> :meth:`LearnerConfig.agent_groups` (how many agent groups own networks, batches
   and priorities per run: N, or 1 when all agents share)
+- ``action``       -> :func:`macph.learner.actions.head_kinds` (softmax or tanh per agent and action slot;
+  ``action_noise`` is read by :class:`macph.learner.exploration.GumbelExploration`, on tanh slots only)
 
 The adaptation mechanisms of issue 25 (docs/readings.md, "Adaptation mechanisms"), all off by default:
 
@@ -32,6 +34,8 @@ from typing import Any, Literal
 from macph.buffers import ReplayConfig
 
 __all__ = [
+    "ACTION_HEADS",
+    "ActionNoiseConfig",
     "ApsnConfig",
     "EreConfig",
     "LearnerConfig",
@@ -204,6 +208,48 @@ class WeightDecayConfig:
             _fail(c, "kind", self.kind, "'decoupled' or 'l2'")
 
 
+ACTION_HEADS = ("auto", "softmax", "tanh")
+"""Values of ``LearnerConfig.action`` (one for every head; a list gives softmax or tanh per head)."""
+
+
+@dataclass(frozen=True)
+class ActionNoiseConfig:
+    """Gaussian action noise of a tanh head's behaviour policy (DDPG/TD3/MATD3's exploration;
+    docs/readings.md, "Continuous actions (issue 27)")."""
+
+    sigma: float = 0.1
+    """σ, the std of the Gaussian added to every tanh action component, in units of its half-range
+    (high − low)/2, so in the env's units for a ``Box(-1, 1)`` (TD3's ``expl_noise`` 0.1 times ``max_action``,
+    sfujim/TD3 ``main.py``); the noisy action is then clipped to the box."""
+    sigma_end: float | None = None
+    """σ at the end of the decay (linear in acting steps, as TorchRL's ``AdditiveGaussianModule``, BenchMARL's
+    exploration); None = no decay (σ throughout, TD3)."""
+    decay_steps: int = 0
+    """Acting steps (lockstep env steps of every world) over which σ goes linearly from ``sigma`` to
+    ``sigma_end`` and stays there; 0 = no decay. BenchMARL decays from 0.8 to 0.01 over a third of its frames."""
+
+    def __post_init__(self) -> None:
+        c = "ActionNoiseConfig"
+        if not (_is_number(self.sigma) and 0 <= self.sigma < float("inf")):
+            _fail(c, "sigma", self.sigma, "a finite number >= 0")
+        if self.sigma_end is not None and not (_is_number(self.sigma_end) and 0 <= self.sigma_end < float("inf")):
+            _fail(c, "sigma_end", self.sigma_end, "a finite number >= 0, or null (no decay)")
+        if not _is_int(self.decay_steps, 0):
+            _fail(c, "decay_steps", self.decay_steps, "an int >= 0 (0 = no decay)")
+        if (self.sigma_end is None) != (self.decay_steps == 0):
+            raise ValueError(
+                "ActionNoiseConfig: a decay needs both sigma_end and decay_steps > 0 (got sigma_end="
+                f"{self.sigma_end!r}, decay_steps={self.decay_steps!r}); give both, or neither"
+            )
+
+    def sigma_at(self, step: int) -> float:
+        """σ after ``step`` acting steps: linear from ``sigma`` to ``sigma_end`` over ``decay_steps``, then flat."""
+        if self.sigma_end is None or self.decay_steps == 0:
+            return float(self.sigma)
+        f = min(1.0, max(0, int(step)) / self.decay_steps)
+        return float(self.sigma + (self.sigma_end - self.sigma) * f)
+
+
 @dataclass(frozen=True)
 class ApsnConfig:
     """Adaptive parameter-space noise (paper Section 4.2, Eqs. 11-14; Plappert et al. 2018)."""
@@ -282,8 +328,19 @@ class LearnerConfig:
     target_noise_clip: float = 0.5
     """The target smoothing noise is clipped to ±this before it is added."""
     exploration: Literal["gumbel", "param_noise"] = "gumbel"
-    """Behaviour policy: ``gumbel`` = Gumbel-softmax sample of the online actor (MADDPG), ``param_noise``
-    = adaptive parameter-space noise (APSN): a perturbed copy of the actor acts (``apsn.sample``)."""
+    """Behaviour policy: ``gumbel`` = action-space noise on the online actor: a Gumbel-softmax sample on softmax
+    heads (MADDPG), clipped Gaussian noise (``action_noise``) on tanh heads (DDPG/TD3); ``param_noise`` =
+    adaptive parameter-space noise (APSN): a perturbed copy of the actor acts (``apsn.sample``; a tanh head
+    acts with the perturbed actor's tanh, without action noise)."""
+    action: str | tuple[str, ...] = "auto"
+    """The actor's output per action head: ``softmax`` (a point on the head's simplex: MADDPG's soft actions),
+    ``tanh`` (a deterministic ``low + (high − low)·(tanh(z) + 1)/2`` per component, the box's every point
+    reachable: DDPG/TD3's actor), or ``auto`` (tanh for an env's Box actions, softmax for Discrete ones and for
+    the built-in worlds). A list gives one per head (the built-in communication world: ``[tanh, softmax]``, a
+    continuous move and a categorical say). With tanh the built-in worlds take MPE's continuous actions
+    (five components in [0, 1], mpe2's ``continuous_actions=True``)."""
+    action_noise: ActionNoiseConfig = field(default_factory=ActionNoiseConfig)
+    """Gaussian exploration noise of tanh heads (with ``exploration="gumbel"``)."""
     apsn: ApsnConfig = field(default_factory=ApsnConfig)
     """Adaptive parameter-space noise settings (used when ``exploration == "param_noise"``)."""
     critic_loss: Literal["mse", "huber"] = "mse"
@@ -375,6 +432,14 @@ class LearnerConfig:
             _fail(c, "exploration", self.exploration, "'gumbel' or 'param_noise'")
         if not isinstance(self.apsn, ApsnConfig):
             _fail(c, "apsn", self.apsn, "an ApsnConfig")
+        heads = (self.action,) if isinstance(self.action, str) else self.action
+        if isinstance(self.action, str):
+            if self.action not in ACTION_HEADS:
+                _fail(c, "action", self.action, "'auto', 'softmax', 'tanh' or a list of softmax/tanh per head")
+        elif not isinstance(heads, tuple) or not heads or any(h not in ("softmax", "tanh") for h in heads):
+            _fail(c, "action", self.action, "'auto', 'softmax', 'tanh' or a list of softmax/tanh per head")
+        if not isinstance(self.action_noise, ActionNoiseConfig):
+            _fail(c, "action_noise", self.action_noise, "an ActionNoiseConfig")
         if self.critic_loss not in ("mse", "huber"):
             _fail(c, "critic_loss", self.critic_loss, "'mse' or 'huber'")
         if not self.huber_delta > 0:

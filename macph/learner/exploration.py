@@ -15,15 +15,17 @@ import torch
 from torch import Tensor
 
 from macph.buffers.config import per_run
-from macph.learner.config import ApsnConfig, LearnerConfig
-from macph.learner.losses import gumbel_softmax, head_softmax
+from macph.learner.actions import ActionLayout, add_action_noise, normalised, to_actions
+from macph.learner.config import ActionNoiseConfig, ApsnConfig, LearnerConfig
 from macph.learner.networks import mlp_forward
 
 __all__ = ["GumbelExploration", "ParamNoiseExploration", "make_exploration"]
 
 
 class GumbelExploration:
-    """Act with a soft Gumbel-softmax sample (temperature 1) of the online actor, per action head."""
+    """Action-space noise on the online actor: a soft Gumbel-softmax sample (temperature 1) per softmax head
+    (MADDPG), and on tanh heads the deterministic action plus Gaussian noise of std σ·half-range, clipped to the box
+    (DDPG/TD3; σ from ``ActionNoiseConfig``, decayed over the acting steps counted here)."""
 
     def __init__(
         self,
@@ -33,18 +35,34 @@ class GumbelExploration:
         generator: torch.Generator,
         activation: str = "relu",
         layer_norm: bool = False,
+        layout: ActionLayout | None = None,
+        noise: ActionNoiseConfig | None = None,
     ) -> None:
         self.heads = tuple(heads)
         self.activation = activation
         self.layer_norm = layer_norm
         self.R, self.N = num_runs, n_agents
         self.gen = generator
+        self.layout = layout
+        self.noise = noise or ActionNoiseConfig()
+        self.steps = 0
+        """Exploring acting steps so far (calls of :meth:`act`), the clock of σ's decay."""
+
+    @property
+    def action_sigma(self) -> float:
+        """The tanh heads' current σ (in half-ranges)."""
+        return self.noise.sigma_at(self.steps)
 
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:
-        """``obs [R·N, rows, obs_dim] -> soft actions [R·N, rows, act_dim]`` (fresh noise every call)."""
+        """``obs [R·N, rows, obs_dim] -> actions [R·N, rows, act_dim]`` (fresh noise every call)."""
         logits = mlp_forward(params, obs, self.activation, self.layer_norm)
         u = torch.rand(logits.shape, generator=self.gen, device=logits.device)
-        return gumbel_softmax(logits, self.heads, u)
+        a = to_actions(logits, self.heads, self.layout, u)
+        if self.layout is not None and self.layout.any_tanh:
+            eps = torch.randn(logits.shape, generator=self.gen, device=logits.device)
+            a = add_action_noise(a, self.layout, self.action_sigma, eps)
+        self.steps += 1
+        return a
 
     def reset_noise(self, params: Sequence[Tensor]) -> None:
         """No episode-level state: a no-op."""
@@ -67,10 +85,10 @@ class GumbelExploration:
         return {}
 
     def state_dict(self) -> dict[str, Any]:
-        return {}
+        return {"steps": self.steps}
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
-        pass
+        self.steps = int(sd.get("steps", 0))  # checkpoints before tanh heads: no decay clock (nothing decayed)
 
 
 class ParamNoiseExploration:
@@ -99,8 +117,11 @@ class ParamNoiseExploration:
         actor_params: Sequence[Tensor],
         activation: str = "relu",
         act_mask: Tensor | None = None,
+        layout: ActionLayout | None = None,
     ) -> None:
         self.heads = tuple(heads)
+        self.layout = layout
+        """Tanh slots act with the perturbed actor's tanh (no action noise); None: softmax heads only."""
         self.activation = activation
         self.layer_norm = cfg.layer_norm
         self.R, self.N = num_runs, n_agents
@@ -145,10 +166,9 @@ class ParamNoiseExploration:
         actor acts; without it the deterministic per-head softmax (the first reading)."""
         logits = mlp_forward(self.perturbed, obs, self.activation, self.layer_norm)
         if self.cfg.sample:
-            return gumbel_softmax(
-                logits, self.heads, torch.rand(logits.shape, generator=self.gen, device=logits.device)
-            )
-        return head_softmax(logits, self.heads)
+            u = torch.rand(logits.shape, generator=self.gen, device=logits.device)
+            return to_actions(logits, self.heads, self.layout, u)
+        return to_actions(logits, self.heads, self.layout)
 
     def draw_adapt_noise(self, params: Sequence[Tensor], logits_shape: tuple[int, ...]) -> list[Tensor]:
         """The random numbers one :meth:`adapt` consumes, drawn now, in the order it uses them: ``N(0, 1)`` of
@@ -181,13 +201,14 @@ class ParamNoiseExploration:
         if clean_logits is None:
             clean_logits = mlp_forward([p.detach() for p in params], obs, self.activation, self.layer_norm)
         clean, noisy = clean_logits.detach(), mlp_forward(fresh, obs, self.activation, self.layer_norm)
+        # tanh slots: tanh(z), the action in half-ranges of its box (baselines' DDPG distance on its tanh outputs)
         if self.cfg.distance == "softmax":
-            diff = head_softmax(clean, self.heads) - head_softmax(noisy, self.heads)
+            diff = normalised(clean, self.heads, self.layout) - normalised(noisy, self.heads, self.layout)
         elif self.cfg.distance == "logits":
             diff = clean - noisy
         else:  # "sample": the acted actions, one Gumbel noise for both
             u = noise[len(params)]
-            diff = gumbel_softmax(clean, self.heads, u) - gumbel_softmax(noisy, self.heads, u)
+            diff = normalised(clean, self.heads, self.layout, u) - normalised(noisy, self.heads, self.layout, u)
         if self.real is None:
             return diff.square().mean(dim=(1, 2)).sqrt().reshape(self.R, self.N)
         per_slot = (diff.square() * self.real).sum(dim=(1, 2)) / (self.real.sum(dim=(1, 2)) * diff.shape[1])
@@ -242,13 +263,17 @@ def make_exploration(
     generator: torch.Generator,
     actor_params: Sequence[Tensor],
     act_mask: Tensor | None = None,
+    layout: ActionLayout | None = None,
 ) -> GumbelExploration | ParamNoiseExploration:
     """The behaviour policy chosen by ``cfg.exploration`` (the only place that reads that switch);
-    ``act_mask`` bool ``[G, 1, act_dim]`` marks the real action slots (None: all)."""
+    ``act_mask`` bool ``[G, 1, act_dim]`` marks the real action slots (None: all); ``layout`` the tanh slots
+    (:func:`~macph.learner.actions.action_layout`; None: softmax heads only)."""
     if cfg.exploration == "gumbel":
-        return GumbelExploration(heads, num_runs, n_agents, generator, cfg.activation, cfg.apsn.layer_norm)
+        return GumbelExploration(
+            heads, num_runs, n_agents, generator, cfg.activation, cfg.apsn.layer_norm, layout, cfg.action_noise
+        )
     if cfg.exploration == "param_noise":
         return ParamNoiseExploration(
-            heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation, act_mask
+            heads, num_runs, n_agents, generator, cfg.apsn, actor_params, cfg.activation, act_mask, layout
         )
     raise ValueError(f"LearnerConfig.exploration must be 'gumbel' or 'param_noise', got {cfg.exploration!r}")

@@ -79,10 +79,11 @@ from macph.learner.adaptation import (
     shrink_perturb_,
     zero_optimizer_state_,
 )
+from macph.learner.actions import action_layout, head_kinds, smooth_target, to_actions
 from macph.learner.compiled import UpdateFns
 from macph.learner.config import LearnerConfig
 from macph.learner.exploration import ParamNoiseExploration, make_exploration
-from macph.learner.losses import add_target_noise, critic_loss, gumbel_softmax, head_softmax
+from macph.learner.losses import critic_loss
 from macph.learner.networks import derived_seed, init_mlp, layer_sizes, mlp_forward, run_generators
 from macph.spec import EnvSpec
 
@@ -364,6 +365,10 @@ class Learner:
             self._act_mask = self._act_mask.to(self.device)
             self._real = self._act_mask.to(torch.float32)  # [R·L, 1, ad]
             self._real_count = self._real.sum(dim=(1, 2))  # real slots per group [R·L]
+        # The action heads (cfg.action, read in head_kinds only): softmax or tanh per agent and slot; None = every
+        # slot a softmax slot in [0, 1] (the built-in worlds' soft actions: the arithmetic of before tanh heads)
+        self.head_kinds = head_kinds(cfg.action, spec)
+        self._layout = action_layout(self.head_kinds, spec, self.R, self.L, self.device)
         self.actor, self.critic, self.actor_target, self.critic_target = self._init_networks(
             run_generators(self.seed, self.R, stream=0)
         )
@@ -380,7 +385,9 @@ class Learner:
 
         self.gen = torch.Generator(device=self.device)
         self.gen.manual_seed(derived_seed(self.seed, 1 << 20))
-        self.exploration = make_exploration(cfg, self.heads, self.R, self.L, self.gen, self.actor, self._act_mask)
+        self.exploration = make_exploration(
+            cfg, self.heads, self.R, self.L, self.gen, self.actor, self._act_mask, self._layout
+        )
         self._fns = UpdateFns(self._critic_loss, self._actor_loss, self._distance, cfg.compile, self.device)
         """The update's pure arithmetic, eager or compiled (``cfg.compile``, read only here)."""
         self.n_updates = 0
@@ -437,8 +444,8 @@ class Learner:
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """Actions of every agent of every run: ``obs [R, *E, N, obs_dim] -> [R, *E, N, act_dim]``.
 
-        ``explore=True``: the behaviour policy (Gumbel-softmax sample, or the softmax of the
-        APSN-perturbed actor); ``explore=False``: per-head softmax of the clean actor (greedy).
+        ``explore=True``: the behaviour policy (Gumbel-softmax sample and clipped Gaussian noise on tanh heads,
+        or the APSN-perturbed actor); ``explore=False``: the clean actor's per-head softmax and tanh actions (greedy).
         ``*E`` are any extra axes (e.g. worlds per run). float32 numpy in and out.
         """
         if isinstance(obs, np.ndarray) and obs.dtype == np.float32 and obs.flags.writeable:
@@ -463,8 +470,8 @@ class Learner:
         if explore:
             a = self.exploration.act(self._actor_view, x)
         else:
-            a = head_softmax(
-                mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads
+            a = to_actions(
+                mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads, self._layout
             )
         if E == 1:
             return a.reshape(R, *lead, N, self.ad).cpu().numpy()
@@ -518,18 +525,19 @@ class Learner:
         """Critic targets ``y [R, N, B]`` (Eq. 5) and the target critics' values ``Q' [C, R, N, B]``.
 
         ``y = r + γ(1 − done)·min_c Q'_c(o', a')``; the min is over C critics (identity for C = 1).
-        ``a'_j`` is a fresh Gumbel-softmax sample of target actor j, plus MATD3's clipped smoothing
-        noise when ``target_noise > 0`` (with :meth:`draw_target_noise`, the only places that read that
-        switch). ``noise``: that method's draws (drawn here when None).
+        ``a'_j`` is a fresh Gumbel-softmax sample of target actor j (its tanh action on tanh heads), plus MATD3's
+        clipped smoothing noise when ``target_noise > 0`` (clipped to the box on tanh heads; with
+        :meth:`draw_target_noise`, the only places that read that switch). ``noise``: that method's draws (drawn
+        here when None).
         """
         cfg = self.cfg
         u, eps = self.draw_target_noise(batch.rew.shape[-1]) if noise is None else noise
 
         def target_policy(x: Tensor) -> Tensor:
             logits = mlp_forward(self.actor_target, x, cfg.activation, cfg.apsn.layer_norm, self._mm)
-            a = gumbel_softmax(logits, self.heads, u)
+            a = to_actions(logits, self.heads, self._layout, u)
             if eps is not None:
-                a = add_target_noise(a, cfg.target_noise, cfg.target_noise_clip, eps)
+                a = smooth_target(a, cfg.target_noise, cfg.target_noise_clip, eps, self._layout)
                 if self._act_mask is not None:  # padded slots stay exactly 0
                     a = a * self._real  # [G, rows, ad] * [G, 1, ad]
             return a
@@ -632,7 +640,7 @@ class Learner:
         own_obs = self.ci.actor_obs(b.obs)  # [R·L, rows, od]: the observations each actor acts on
         logits = mlp_forward(actor, own_obs, cfg.activation, cfg.apsn.layer_norm, self._mm)
         d = self._distance(actor, own_obs, logits, explore_noise)
-        a_new = gumbel_softmax(logits, self.heads, u)
+        a_new = to_actions(logits, self.heads, self._layout, u)  # Gumbel sample; tanh heads: deterministic
         critic1 = [p.detach()[: R * L] for p in critic]  # Q_1 only, updated critic, no critic grads
         q_pi = self._critic_forward(critic1, self.ci.actor_input(b.obs, b.act, a_new), b.rew.shape[-1])[0]
         la = -q_pi.mean(dim=-1) + cfg.actor_reg * self._logit_penalty(logits).reshape(R, L)  # [R, N]

@@ -15,6 +15,7 @@ from typing import Any
 from macph.buffers import ReplayConfig
 from macph.configs import from_dict, merge, set_dotted, to_dict
 from macph.learner.config import (
+    ActionNoiseConfig,
     ApsnConfig,
     EreConfig,
     LearnerConfig,
@@ -75,6 +76,7 @@ def _check_names(data: Mapping[str, Any]) -> None:
     for key, sub in (
         ("replay", ReplayConfig),
         ("apsn", ApsnConfig),
+        ("action_noise", ActionNoiseConfig),
         ("reset", ResetConfig),
         ("shrink_perturb", ShrinkPerturbConfig),
         ("redo", RedoConfig),
