@@ -7,13 +7,15 @@ The trainer sees what it sees of a built-in scenario (``spec``, ``reset(episode)
 - **Observations** of every agent are flattened to float32 (a ``Box`` is reshaped, other gymnasium
   spaces go through ``gymnasium.spaces.flatten``) and zero-padded at the end to the largest size, which
   is ``spec.obs_dim``.
-- **Actions**: every agent has one soft action head (``spec.act_heads == (max size,)``). ``Discrete(n)``:
+- **Actions**: every agent has one action head (``spec.act_heads == (max size,)``); ``spec.act_spaces`` says
+  per agent ``discrete`` or ``box`` and ``spec.act_low`` / ``act_high`` hold the boxes' bounds. ``Discrete(n)``:
   the env receives ``start + argmax`` over the agent's own first n entries of the acted soft vector (under
   Gumbel exploration that vector is a Gumbel-softmax sample, so its arg-max is a sample of the policy);
-  ``Box(low, high, (d,))``: the env receives ``low + (high - low) * p`` of the first d entries, a point on
-  the probability simplex scaled into the box (MPE's continuous actions; not a general continuous
-  head). Slots past an agent's own size are padding: ``spec.act_mask`` marks them, and the learner makes
-  their probability exactly 0. Other action spaces are refused.
+  ``Box(low, high, (d,))``: the env receives the first d entries as they are, in the env's units (clipped to
+  the box against rounding): the learner's tanh head (``learner.action=auto``) reaches every point of the box,
+  its softmax head (``learner.action=softmax``) only ``low + (high - low) * p`` for p on the simplex. Slots
+  past an agent's own size are padding: ``spec.act_mask`` marks them, and the learner makes them exactly 0.
+  Other action spaces are refused.
 - **Rewards**: ``own`` (each agent its own reward) or ``team`` (every agent the mean over agents).
 - **Episodes** run ``episode_length`` steps. An agent that terminates gets ``done = 1`` for that step;
   from then on its slots are absorbing until the next reset: its last observation is held, its reward is
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -53,7 +56,10 @@ __all__ = [
     "default_episode_length",
     "env_reference",
     "load_env_factory",
+    "make_external",
+    "probe",
     "seed_for",
+    "spec_of",
 ]
 
 EXTERNAL = "external"
@@ -90,7 +96,7 @@ def load_env_factory(ref: str) -> Callable[..., Any]:
     """The callable named by ``module:qualname`` (imported), with a clear :class:`ConfigError` otherwise."""
     module_name, qualname = _split_reference(ref)
     try:
-        obj: Any = importlib.import_module(module_name)
+        obj: Any = _import_module(module_name)
     except ModuleNotFoundError as exc:
         raise ConfigError(f"env {ref}: cannot import module {module_name!r} ({exc})") from None
     except Exception as exc:  # noqa: BLE001 - a user's module may raise anything on import
@@ -102,6 +108,21 @@ def load_env_factory(ref: str) -> Callable[..., Any]:
     if not callable(obj):
         raise ConfigError(f"env {ref}: {qualname!r} is a {type(obj).__name__}, not a callable returning a ParallelEnv")
     return obj
+
+
+def _import_module(name: str) -> Any:
+    """``importlib.import_module(name)``, and when that fails, again with the working directory on the path: a
+    module beside the user (``my_env.py``) imports for ``--env``, ``env_change`` and every command that rebuilds
+    the run (resume, eval, render) without PYTHONPATH (a console script's path lacks the working directory)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        cwd = os.getcwd()
+        top = name.partition(".")[0]
+        if exc.name != top or cwd in sys.path or "" in sys.path:
+            raise
+        sys.path.append(cwd)  # after everything installed: never shadows a package
+        return importlib.import_module(name)
 
 
 def env_reference(env: str | Callable[..., Any]) -> str:
@@ -163,8 +184,10 @@ def _build(ref: str, factory: Callable[..., Any], kwargs: Mapping[str, Any]) -> 
 
 
 def episode_limit(env: Any) -> int | None:
-    """The env's own episode length (``max_cycles`` or ``max_steps`` of the env or its ``unwrapped``), if any."""
-    for obj in (env, getattr(env, "unwrapped", None)):
+    """The env's own episode length (``max_cycles`` or ``max_steps`` of the env, its ``unwrapped``, or the
+    ``unwrapped.env`` where SISL's envs keep it: multiwalker's ``max_cycles`` = 500), if any."""
+    inner = getattr(env, "unwrapped", None)
+    for obj in (env, inner, getattr(inner, "env", None)):
         for name in EPISODE_LIMIT_ATTRIBUTES:
             value = getattr(obj, name, None) if obj is not None else None
             if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value > 0:
@@ -172,14 +195,23 @@ def episode_limit(env: Any) -> int | None:
     return None
 
 
+def probe(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[int | None, list[str]]:
+    """Build ``ref`` once: its own episode limit (:func:`episode_limit`, or VMAS's ``max_steps``) and its agents."""
+    from macph.envs.vmas_env import is_vmas, vmas_probe
+
+    if is_vmas(ref):
+        return vmas_probe(ref, dict(env_kwargs or {}))
+    env = _build(ref, load_env_factory(ref), dict(env_kwargs or {}))
+    try:
+        return episode_limit(env), [str(a) for a in env.possible_agents]
+    finally:
+        _close(env)
+
+
 def default_episode_length(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> int:
     """The episode length of a config that names ``env`` but no ``episode_length``: the env's own limit
     (:func:`episode_limit`); an env without one must be given ``episode_length``."""
-    env = _build(ref, load_env_factory(ref), dict(env_kwargs or {}))
-    try:
-        limit = episode_limit(env)
-    finally:
-        _close(env)
+    limit = probe(ref, env_kwargs)[0]
     if limit is None:
         raise ConfigError(
             f"env {ref} has no max_cycles or max_steps to read its episode length from; "
@@ -267,8 +299,8 @@ def _agent_space(env: Any, agent: str) -> AgentSpace:
         low, high = np.asarray(act_space.low, np.float64), np.asarray(act_space.high, np.float64)
         if not (np.isfinite(low).all() and np.isfinite(high).all()):
             raise ConfigError(
-                f"agent {agent!r}: action space {act_space} is unbounded; the soft action head needs finite "
-                f"low and high (it acts with low + (high - low) * p, p on the simplex)"
+                f"agent {agent!r}: action space {act_space} is unbounded; the tanh action head needs finite "
+                f"low and high (it acts with low + (high - low) * (tanh(z) + 1) / 2)"
             )
         return AgentSpace(
             agent,
@@ -287,6 +319,30 @@ def _agent_space(env: Any, agent: str) -> AgentSpace:
     )
 
 
+def spec_of(spaces: Sequence[AgentSpace], episode_length: int) -> EnvSpec:
+    """The padded :class:`~macph.spec.EnvSpec` of agents ``spaces``: the largest observation and action sizes, the
+    padded action slots, each agent's action kind and its box's bounds (0 on padding and Discrete slots)."""
+    od = max(s.obs_size for s in spaces)
+    ad = max(s.act_size for s in spaces)
+    mask = tuple(tuple(k < s.act_size for k in range(ad)) for s in spaces)
+    kinds = tuple("box" if s.act_kind == "box" else "discrete" for s in spaces)
+
+    def bound(s: AgentSpace, which: np.ndarray | None) -> tuple[float, ...]:
+        own = [float(v) for v in which] if s.act_kind == "box" and which is not None else [0.0] * s.act_size
+        return tuple(own + [0.0] * (ad - s.act_size))
+
+    return EnvSpec(
+        n_agents=len(spaces),
+        obs_dim=od,
+        act_heads=(ad,),
+        episode_length=int(episode_length),
+        act_mask=None if all(all(row) for row in mask) else mask,
+        act_spaces=kinds,
+        act_low=tuple(bound(s, s.low) for s in spaces),
+        act_high=tuple(bound(s, s.high) for s in spaces),
+    )
+
+
 def describe_spaces(agents: list[AgentSpace]) -> list[dict[str, Any]]:
     """Per-agent plain-data description (agent name, observation size, action space)."""
     return [a.describe() for a in agents]
@@ -300,6 +356,16 @@ def _space_signature(sp: AgentSpace) -> tuple:
 
 def _callable_name(f: Any) -> str:
     return f if isinstance(f, str) else getattr(f, "__module__", "?") + ":" + getattr(f, "__qualname__", repr(f))
+
+
+def make_external(env: str | Callable[..., Any], num_worlds: int, seed: int, **kwargs: Any) -> ExternalVecEnv:
+    """The batched worlds of a third-party ``env``: a :class:`~macph.envs.vmas_env.VmasVecEnv` (one batched VMAS
+    simulation) for ``vmas:<scenario>``, else an :class:`ExternalVecEnv` of PettingZoo copies; ``kwargs`` as theirs."""
+    from macph.envs.vmas_env import VmasVecEnv, is_vmas
+
+    if is_vmas(env):
+        return VmasVecEnv(env, num_worlds, seed, **kwargs)  # type: ignore[arg-type]
+    return ExternalVecEnv(env, num_worlds, seed, **kwargs)
 
 
 # ---------------------------------------------------------------------------------------------- the env
@@ -385,14 +451,7 @@ class ExternalVecEnv:
         N = len(self.agents)
         od = max(s.obs_size for s in self.spaces)
         ad = max(s.act_size for s in self.spaces)
-        mask = tuple(tuple(k < s.act_size for k in range(ad)) for s in self.spaces)
-        self.spec = EnvSpec(
-            n_agents=N,
-            obs_dim=od,
-            act_heads=(ad,),
-            episode_length=int(episode_length),
-            act_mask=None if all(all(row) for row in mask) else mask,
-        )
+        self.spec = spec_of(self.spaces, int(episode_length))
         self.n_agents, self.obs_dim, self.act_dim = N, od, ad
         self.episode_length = int(episode_length)
         self.episode = 0
@@ -524,6 +583,7 @@ class ExternalVecEnv:
             self.envs = self._build_copies(k)
         self.spaces = self._check_spaces(self.envs[0], k)
         self.phase_index = k
+        self.env_limit = episode_limit(self.envs[0])  # a phase may change it: the truncation warning names this one
 
     # -- interface -------------------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
@@ -590,14 +650,14 @@ class ExternalVecEnv:
             self._enter_phase(self.phase_at(phase_episode))
         return self._reset_copies(k)
 
-    def env_action(self, i: int, soft: np.ndarray) -> Any:
-        """What the env receives for agent ``i`` from its soft action vector ``[act_dim]``."""
+    def env_action(self, i: int, act: np.ndarray) -> Any:
+        """What the env receives for agent ``i`` from its action vector ``[act_dim]``: the arg-max for Discrete,
+        the agent's own slots (the env's units; clipped to the box against rounding) for Box."""
         sp = self.spaces[i]
-        p = soft[: sp.act_size]
+        p = act[: sp.act_size]
         if sp.act_kind == "discrete":
             return sp.act_start + int(np.argmax(p))
-        a = sp.low + (sp.high - sp.low) * np.asarray(p, dtype=np.float64)  # type: ignore[operator]
-        return np.clip(a, sp.low, sp.high).astype(sp.dtype)
+        return np.clip(np.asarray(p, dtype=np.float64), sp.low, sp.high).astype(sp.dtype)
 
     def step(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """Advance every copy; ``act`` float ``[W, N, act_dim]`` soft action vectors.

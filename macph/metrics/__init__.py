@@ -8,6 +8,7 @@ See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, conve
 from macph.metrics.curves import (
     WINDOWS,
     as_curve,
+    final_window,
     converged_episode,
     converged_point,
     eval_points,
@@ -35,6 +36,7 @@ __all__ = [
     "default_agent_names",
     "eval_points",
     "final_mean",
+    "final_window",
     "performance_change_rate",
     "point_end_episode",
     "recovery_target",

@@ -13,11 +13,15 @@ All functions are pure, take numpy arrays and return Python scalars or new array
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
     "as_curve",
+    "FINAL_FRACTION",
     "eval_points",
+    "final_window",
     "run_average",
     "final_mean",
     "stability_std",
@@ -33,6 +37,19 @@ _REL_TOL = 1e-12
 
 WINDOWS: dict[str, int] = {"navigation": 40, "communication": 20}
 """Window size M (evaluation points) of the paper's Tables 2-5 by scenario family (Sections 5.2, 5.3)."""
+
+FINAL_FRACTION = 1 / 3
+"""The paper's final window as a fraction of its runs: M = 40 of navigation's 120 points (60,000 episodes of
+500), 20 of communication's 60."""
+
+
+def final_window(points: int, window: int) -> int:
+    """The final window of a run of ``points`` evaluation points: the paper's M, or its last third
+    (⌈points/3⌉, at least 1) when the run is shorter than 3·M points, so that a short run's "final window" is
+    not its whole run, pre-learning points included."""
+    if points < 1:
+        return 0
+    return int(min(window, max(1, math.ceil(points * FINAL_FRACTION))))
 
 
 def as_curve(curve: np.ndarray, name: str = "curve") -> np.ndarray:

@@ -37,6 +37,9 @@ from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scena
 from macph.learner import PRESETS, LearnerConfig, make_preset
 from macph.learner.presets import preset_of, switches
 
+ORIGINAL_EPISODE_LENGTH = 25
+"""MPE's episode length in the original code, whose learning starts after batch_size·25 env steps."""
+
 DEVICE_PATTERN = re.compile(r"cpu|cuda(:[0-9]+)?|mps")
 """Devices ``TrainConfig.device`` may name (whether this machine has it is checked when training starts)."""
 
@@ -70,7 +73,7 @@ class TrainConfig:
     envs_per_run: int = 1
     """Worlds per run stepped together (E); with E > 1 each recorded episode is the mean of E parallel episodes."""
     n_agents: int = 3
-    """Agents (and landmarks) in navigation; communication always has 2 agents."""
+    """Agents (and landmarks) in navigation; communication always has 2 agents; with env: recorded, the env's own count."""
     episode_length: int = 25
     """Steps per episode (time limit; MPE has no terminal states)."""
     change_points: tuple[int, ...] | None = None
@@ -80,7 +83,8 @@ class TrainConfig:
     phases: tuple[dict[str, Any], ...] | None = field(default=None, metadata={ITEMS: Phase})
     """-ns only: the hidden world of each phase, len(change_points) + 1 mappings of Phase fields (n_obstacles, radius, positions, visible, contact_penalty, obstacles_push_all, damping, mass (one or one per agent), accel, max_speed, landmark_range, landmark_offset, collision_penalty, disabled_agents; omitted fields keep the paper's world), e.g. [{}, {damping: 0.5}, {disabled_agents: [0]}]; recorded in full. None = the paper's phases (no obstacles, two hidden obstacles, none, ... alternating)."""
     learning_starts: int | None = None
-    """Transitions per run before the first update; None = batch_size * episode_length (the original)."""
+    """Transitions per run before the first update; None = batch_size * 25 env steps (the original's 25,600: 1024
+    episodes of MPE's 25 steps; the built-in worlds: batch_size * episode_length, as the original)."""
     update_every: int = 100
     """Lockstep env steps between update rounds (the original: one update per agent every 100 steps)."""
     updates_per_round: int = 1
@@ -352,7 +356,7 @@ class TrainConfig:
             ) from None
         if self.reward not in ("own", "team"):
             raise ConfigError(f"reward must be one of ['own', 'team'], got {self.reward!r}")
-        for name, default in (("n_agents", 3), ("convention", "mpe")):
+        for name, default in (("convention", "mpe"),):  # n_agents: the trainer records the env's own count
             if getattr(self, name) != default:
                 raise ConfigError(
                     f"{name} is for the built-in scenarios; an env's agents and rules are its own "
@@ -389,7 +393,9 @@ class TrainConfig:
         """Transitions per run before learning (the original: batch_size * episode_length)."""
         if self.learning_starts is not None:
             return self.learning_starts
-        return self.learner.batch_size * self.episode_length
+        # an env's own episodes may be long (SISL: 500 steps): the original's count of env steps, not of episodes
+        steps = self.episode_length if self.env is None else ORIGINAL_EPISODE_LENGTH
+        return self.learner.batch_size * steps
 
     @property
     def total_steps(self) -> int:
@@ -443,12 +449,16 @@ trained under the value given here, which is what loading it restores."""
 
 
 def legacy_readings(data: dict) -> dict[str, object]:
-    """Fill, in place, the readings a saved config predates (:data:`LEGACY_READINGS`); returns
-    ``{dotted field: value}`` for each one filled (empty for records written since)."""
+    """Fill, in place, the readings a saved config predates (:data:`LEGACY_READINGS`, and for a third-party env
+    ``learner.action: softmax``, its only head before tanh heads); returns ``{dotted field: value}`` for each one
+    filled (empty for records written since)."""
     learner = data.get("learner")
     filled: dict[str, object] = {}
     if not isinstance(learner, dict):
         return filled
+    if data.get("env") is not None and "action" not in learner:
+        learner["action"] = "softmax"
+        filled["learner.action"] = "softmax"
     for (section, name), value in LEGACY_READINGS.items():
         sub = learner.setdefault(section, {})
         if isinstance(sub, dict) and name not in sub:
@@ -491,6 +501,8 @@ def training_identity(cfg: TrainConfig) -> dict:
     if cfg.env is None:  # the built-in scenarios' identities are what they were before env existed
         for name in ("env", "env_kwargs", "reward"):
             data.pop(name, None)
+    else:  # the env decides its agents (n_agents is only its record)
+        data.pop("n_agents", None)
     for name in ("phases", "env_phases", "env_change"):  # and what they were before phases existed
         if data.get(name) is None:
             data.pop(name, None)
@@ -505,6 +517,10 @@ def training_identity(cfg: TrainConfig) -> dict:
             replay.pop(name, None)
     if learner["exploration"] != "param_noise":
         learner["apsn"] = {"layer_norm": learner["apsn"]["layer_norm"]}
+    action = learner.get("action", "softmax")
+    if action == "softmax" or (cfg.env is None and "tanh" not in action):  # softmax heads only: as before tanh heads
+        learner.pop("action", None)
+        learner.pop("action_noise", None)
     return data
 
 

@@ -30,7 +30,7 @@ import torch
 from macph.buffers import make_buffer
 from macph.configs import ConfigError
 from macph.envs import make_vec_env
-from macph.envs.external import ExternalVecEnv
+from macph.envs.external import make_external
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
 from macph.learner.learner import action_mask
@@ -72,8 +72,8 @@ def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None =
     (``external``: its ``render_mode``, ``render_world``, ``log``)."""
     num_worlds = cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds
     seed = cfg.seed if seed is None else seed
-    if cfg.env is not None:
-        return ExternalVecEnv(
+    if cfg.env is not None:  # vmas:<scenario>: one batched VMAS simulation; else PettingZoo copies
+        return make_external(
             cfg.env,
             num_worlds=num_worlds,
             seed=seed,
@@ -169,6 +169,8 @@ class Trainer:
         external = make_env(cfg, log=self.log) if cfg.env is not None else None
         if external is not None:  # padded actions and a shared actor: refused here, not in the learner
             action_mask(external.spec, cfg.runs, cfg.learner.agent_groups(external.spec.n_agents))
+            if cfg.n_agents != external.spec.n_agents:  # the record shows the env's real agent count
+                cfg = self.cfg = replace(cfg, n_agents=external.spec.n_agents)
         check_memory(cfg, None if external is None else external.spec)
         if not readonly:  # a restore only (eval, render) of a run trained on a bigger machine uses what is here
             check_threads(cfg)

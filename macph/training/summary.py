@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from macph.metrics import WINDOWS, eval_points, stage_bounds, team_scores, teams
+from macph.metrics import WINDOWS, eval_points, final_window, stage_bounds, team_scores, teams
 from macph.metrics.intervals import interval
 from macph.rundir import SUMMARY, atomic_write_bytes
 from macph.training.config import TrainConfig
@@ -53,10 +53,10 @@ def summary_text(
             )
         cps = [c for c in cfg.resolved_change_points if c < done]
         if not cfg.resolved_change_points and pts.shape[1]:
-            k = min(m, pts.shape[1])
+            k = final_window(pts.shape[1], m)  # the paper's M, or the last third of a shorter run
             per_run = pts[:, -k:].mean(axis=1)
             lines.append(
-                f"- final-window mean (last {k} points of {every} episodes, Eq. 20): {np.nanmean(per_run):.2f} "
+                f"- final-window mean (last {k} of {pts.shape[1]} points of {every} episodes, Eq. 20): {np.nanmean(per_run):.2f} "
                 f"(per run: " + ", ".join(f"{v:.2f}" for v in per_run) + ")"
             )
         for k, (a, b) in enumerate(stage_bounds(cps, done) if cfg.resolved_change_points and done else ()):
@@ -146,7 +146,7 @@ def team_lines(cfg: TrainConfig, agent_returns: np.ndarray | None, agents: list[
         return []
     done, every = agent_returns.shape[1], cfg.eval_every
     start = max((c for c in cfg.resolved_change_points if c < done), default=0)
-    k = min(WINDOWS.get(cfg.base_scenario, 40), (done - start) // every)
+    k = final_window((done - start) // every, WINDOWS.get(cfg.base_scenario, 40))
     if k < 1:
         return []
     where = f" of the stage from episode {start}" if start else ""

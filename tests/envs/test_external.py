@@ -152,18 +152,19 @@ def test_equal_sizes_need_no_mask() -> None:
     assert env.spec.act_mask is None and env.spec.act_heads == (5,) and env.spec.obs_dim == 18
 
 
-def test_discrete_actions_are_the_argmax_of_the_own_slots_and_box_actions_are_scaled() -> None:
+def test_discrete_actions_are_the_argmax_of_the_own_slots_and_box_actions_pass_in_env_units() -> None:
     env = make(num_worlds=1)
     env.reset(0)
     act = soft([0.3, 0.6], [0.1, 0.2, 0.6, 0.1], [0.2, 0.3, 0.5])[None]
+    act[0, 2, :3] = [-0.6, 1.7, 0.0]  # c's Box(-1, 1, (3,)): the learner's actions are in the env's units
     act[0, 0, 2:] = [0.9, 0.9]  # garbage in a's padded slots is never read
     _, rew, done = env.step(act)
     got = env.envs[0].received[-1]
     assert got["a"] == 1  # argmax of [0.3, 0.6]; never 2 or 3, a has two actions
     assert got["b"] == 1 + 2  # Discrete(4, start=1): start + argmax
-    np.testing.assert_allclose(got["c"], [-0.6, -0.4, 0.0], atol=1e-6)  # -1 + 2 * p
+    np.testing.assert_allclose(got["c"], [-0.6, 1.0, 0.0], atol=1e-6)  # as given, clipped to the box
     assert got["c"].dtype == np.float32
-    np.testing.assert_allclose(rew[0], [1.0, 30.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(rew[0], [1.0, 30.0, 0.4], atol=1e-6)
     assert rew.dtype == np.float32 and not done
 
 
@@ -220,12 +221,12 @@ def test_a_world_whose_agents_are_all_gone_stays_absorbing() -> None:
 def test_team_reward_is_the_mean_over_agents() -> None:
     own = make(num_worlds=1)
     team = make(num_worlds=1, reward="team")
-    act = soft([0, 1], [0, 0, 1, 0], [0, 0, 1])[None]
+    act = soft([0, 1], [0, 0, 1, 0], [-1, -1, 1])[None]
     own.reset(0)
     team.reset(0)
     r_own = own.step(act)[1]
     r_team = team.step(act)[1]
-    np.testing.assert_allclose(r_own[0], [1.0, 30.0, -1.0], atol=1e-6)  # c: sum(-1 + 2 * [0, 0, 1])
+    np.testing.assert_allclose(r_own[0], [1.0, 30.0, -1.0], atol=1e-6)  # c: sum([-1, -1, 1])
     np.testing.assert_allclose(r_team[0], [10.0] * 3, rtol=1e-6)
 
 
