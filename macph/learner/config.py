@@ -246,8 +246,9 @@ class ActionNoiseConfig:
         """σ after ``step`` acting steps: linear from ``sigma`` to ``sigma_end`` over ``decay_steps``, then flat."""
         if self.sigma_end is None or self.decay_steps == 0:
             return float(self.sigma)
-        f = min(1.0, max(0, int(step)) / self.decay_steps)
-        return float(self.sigma + (self.sigma_end - self.sigma) * f)
+        if step >= self.decay_steps:
+            return float(self.sigma_end)
+        return float(self.sigma + (self.sigma_end - self.sigma) * max(0, int(step)) / self.decay_steps)
 
 
 @dataclass(frozen=True)
