@@ -2,7 +2,8 @@
 
 ``evals.csv`` has one row per evaluation point: ``episode, mean_return, original_view, run0..,
 greedy_mean, greedy_run0..`` (greedy cells empty when no greedy episodes were run). The original MADDPG
-code logged the sum over agents of the shared reward, N × our team return: ``original_view``. When the
+code logged the sum over agents of the shared reward, N × our team return: ``original_view`` (for a
+third-party env, whose ``mean_return`` is the mean over agents as in ``returns.npy``: the sum over agents). When the
 agents form more than one team (names before the last ``_``, :mod:`macph.metrics.teams`; e.g. mpe2
 simple_tag's ``adversary`` and ``agent``), the row ends with ``team_<name>`` columns: the mean over runs
 of each team's return (the mean over its agents) in the same block; TensorBoard gets
