@@ -89,7 +89,9 @@ def main() -> None:
         )
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"scenario": args.scenario, "steps": args.steps, "threads": args.threads, "rows": rows}, f, indent=1)
+            json.dump(
+                {"scenario": args.scenario, "steps": args.steps, "threads": args.threads, "rows": rows}, f, indent=1
+            )
 
 
 if __name__ == "__main__":

@@ -105,11 +105,11 @@ class _Spaces:
     :func:`~macph.envs.external._agent_space`."""
 
     def __init__(self, names: list[str], obs: Sequence[Any], act: Sequence[Any]) -> None:
-        self._obs = dict(zip(names, (to_gymnasium(s) for s in obs)))
+        self._obs_t = dict(zip(names, (to_gymnasium(s) for s in obs)))
         self._act = dict(zip(names, (to_gymnasium(s) for s in act)))
 
     def observation_space(self, agent: str) -> Any:
-        return self._obs[agent]
+        return self._obs_t[agent]
 
     def action_space(self, agent: str) -> Any:
         return self._act[agent]
@@ -223,14 +223,16 @@ class VmasVecEnv(ExternalVecEnv):
         self.episode = 0
         self.t = length
         self._act_shape = (self.num_worlds, N, ad)
-        self._obs = torch.zeros((self.num_worlds, N, od), dtype=torch.float32)
+        self._obs_t = torch.zeros((self.num_worlds, N, od), dtype=torch.float32)
         self._rew = torch.zeros((self.num_worlds, N), dtype=torch.float32)
         self._done_world = torch.zeros(self.num_worlds, dtype=torch.bool)
         self.last_dones = np.zeros((self.num_worlds, N), dtype=np.float32)
         """float32 ``[W, N]``: 1 for every agent of a world VMAS terminated at or before the last step."""
         self._warned_truncation = False
         self._low = [torch.as_tensor(s.low, dtype=torch.float32) if s.act_kind == "box" else None for s in self.spaces]
-        self._high = [torch.as_tensor(s.high, dtype=torch.float32) if s.act_kind == "box" else None for s in self.spaces]
+        self._high = [
+            torch.as_tensor(s.high, dtype=torch.float32) if s.act_kind == "box" else None for s in self.spaces
+        ]
 
     # -- interface -------------------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
@@ -258,21 +260,23 @@ class VmasVecEnv(ExternalVecEnv):
                 else o.reshape(self.num_worlds, -1)
             )
             if flat.shape[1] != sp.obs_size:
-                raise ValueError(f"env {self.ref}: agent {sp.name!r} observed {flat.shape[1]} values, its space says {sp.obs_size}")
+                raise ValueError(
+                    f"env {self.ref}: agent {sp.name!r} observed {flat.shape[1]} values, its space says {sp.obs_size}"
+                )
             if live is None:
-                self._obs[:, i, : sp.obs_size] = flat
+                self._obs_t[:, i, : sp.obs_size] = flat
             else:
-                self._obs[live, i, : sp.obs_size] = flat[live].to(torch.float32)
+                self._obs_t[live, i, : sp.obs_size] = flat[live].to(torch.float32)
 
     def _reset_copies(self, episode: int) -> np.ndarray:
         self.episode = int(episode)
         self.t = 0
-        self._obs.zero_()
+        self._obs_t.zero_()
         self._done_world.zero_()
         self.last_dones[...] = 0.0
         obs = self.vmas.reset(seed=seed_for(self.seed, 0, self.episode))
         self._gather_obs(obs)
-        return self._obs.numpy().copy()
+        return self._obs_t.numpy().copy()
 
     def reset(self, episode: int = 0) -> np.ndarray:
         """Start episode ``episode`` in every world (one seeded VMAS reset); obs float32 ``[W, N, obs_dim]``."""
@@ -315,7 +319,7 @@ class VmasVecEnv(ExternalVecEnv):
         out = rew.numpy()
         if self.reward == "team":
             out = np.repeat(out.mean(axis=1, keepdims=True), self.n_agents, axis=1)
-        return self._obs.numpy().copy(), out.astype(np.float32, copy=True), self.t >= self.episode_length
+        return self._obs_t.numpy().copy(), out.astype(np.float32, copy=True), self.t >= self.episode_length
 
     def render(self) -> np.ndarray:
         """RGB frame (uint8 ``[H, W, 3]``) of world ``render_world``, drawn by VMAS (pyglet)."""

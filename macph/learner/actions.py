@@ -115,7 +115,11 @@ def action_layout(
         # a slot's bounds: 0 and 0 on padding; the box's on a tanh slot and on a Box agent's softmax slot (the
         # simplex point is scaled into the box); [0, 1] on the built-in worlds' and Discrete agents' softmax slots
         bounds = [
-            (0.0, 0.0) if not mask[i][k] else (float(lo[k]), float(hi[k])) if box or kinds[i][k] == "tanh" else (0.0, 1.0)
+            (0.0, 0.0)
+            if not mask[i][k]
+            else (float(lo[k]), float(hi[k]))
+            if box or kinds[i][k] == "tanh"
+            else (0.0, 1.0)
             for k in range(ad)
         ]
         low_rows.append([b[0] for b in bounds])

@@ -65,6 +65,7 @@ import torch
 from torch import Tensor
 
 from macph.buffers.batch import Batch
+from macph.learner.actions import action_layout, head_kinds, smooth_target, to_actions
 from macph.learner.adaptation import (
     STREAM_REDO,
     STREAM_RESET,
@@ -79,7 +80,6 @@ from macph.learner.adaptation import (
     shrink_perturb_,
     zero_optimizer_state_,
 )
-from macph.learner.actions import action_layout, head_kinds, smooth_target, to_actions
 from macph.learner.compiled import UpdateFns
 from macph.learner.config import LearnerConfig
 from macph.learner.exploration import ParamNoiseExploration, make_exploration
@@ -471,7 +471,9 @@ class Learner:
             a = self.exploration.act(self._actor_view, x)
         else:
             a = to_actions(
-                mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm), self.heads, self._layout
+                mlp_forward(self._actor_view, x, self.cfg.activation, self.cfg.apsn.layer_norm),
+                self.heads,
+                self._layout,
             )
         if E == 1:
             return a.reshape(R, *lead, N, self.ad).cpu().numpy()

@@ -8,11 +8,11 @@ See :mod:`macph.metrics.curves` for the curve conventions (Eq. 20, Eq. 21, conve
 from macph.metrics.curves import (
     WINDOWS,
     as_curve,
-    final_window,
     converged_episode,
     converged_point,
     eval_points,
     final_mean,
+    final_window,
     point_end_episode,
     run_average,
     stability_std,

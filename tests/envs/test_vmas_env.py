@@ -49,7 +49,9 @@ def test_continuous_spec_is_vmas_spaces() -> None:
     assert s.n_agents == raw.n_agents == 3 and s.act_spaces == ("box",) * 3 and s.episode_length == T
     for i, agent in enumerate(raw.agents):
         space = raw.get_agent_action_space(agent)
-        assert s.act_low[i] == tuple(float(v) for v in space.low) and s.act_high[i] == tuple(float(v) for v in space.high)
+        assert s.act_low[i] == tuple(float(v) for v in space.low) and s.act_high[i] == tuple(
+            float(v) for v in space.high
+        )
     assert s.obs_dim == raw.observation_space.spaces[0].shape[0]
     assert env.describe()["agents"][0]["name"] == "agent_0"
 

@@ -13,7 +13,7 @@ import torch
 
 from macph.buffers import make_buffer
 from macph.learner import PRESETS, Learner, make_preset
-from macph.learner.actions import ActionLayout, action_layout, head_kinds, smooth_target, to_actions
+from macph.learner.actions import ActionLayout, action_layout, head_kinds, smooth_target
 from macph.learner.config import ActionNoiseConfig
 from macph.learner.exploration import ParamNoiseExploration
 from macph.spec import EnvSpec
@@ -226,8 +226,9 @@ def test_the_compiled_update_takes_tanh_heads(monkeypatch) -> None:
     monkeypatch.setattr(compiled.torch, "compile", functools.partial(torch.compile, backend="aot_eager"))
     monkeypatch.setattr(compiled, "compiler_problem", lambda device: None)
     torch._dynamo.reset()
-    eager, comp = _learner(BOX, "macph-td3", replay={"recent": 4}), _learner(
-        BOX, "macph-td3", replay={"recent": 4}, compile=True
+    eager, comp = (
+        _learner(BOX, "macph-td3", replay={"recent": 4}),
+        _learner(BOX, "macph-td3", replay={"recent": 4}, compile=True),
     )
     buf_e, buf_c = _filled(BOX, eager), _filled(BOX, comp)
     for _ in range(2):
