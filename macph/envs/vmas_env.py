@@ -23,7 +23,7 @@ the third-party envs' (the module docstring of :mod:`macph.envs.external` holds 
   so the learner's generators are untouched. A world's episodes depend on W (as the learner's noise stream of a
   run depends on R): runs stay independent, each draws its own worlds.
 - ``env_kwargs`` go to ``vmas.make_env``: the scenario's own keyword arguments (``n_agents``, ...) and VMAS's
-  ``continuous_actions``, ``max_steps``; ``device`` is the CPU (the trainer reads numpy).
+  ``continuous_actions``, ``max_steps``; the device is the CPU (the trainer reads numpy).
 
 Non-stationary VMAS envs (``env_phases`` / ``env_change``) are not supported yet; render is VMAS's own
 (``render(mode="rgb_array")``, which needs pyglet and a display).
@@ -54,6 +54,7 @@ _REFUSED = {
     "num_envs": "the worlds are runs x envs_per_run",
     "seed": "seeds come from the config's seed",
     "grad_enabled": "actions are not differentiated through the simulator",
+    "device": "the trainer reads the simulation's tensors as numpy arrays on the CPU",
 }
 """``vmas.make_env`` arguments that macph sets itself, with why."""
 
@@ -143,14 +144,13 @@ def _build(ref: str, num_envs: int, seed: int, kw: Mapping[str, Any], max_steps:
     vmas = _vmas()
     scenario = vmas_scenario(ref)
     extra = dict(kw)
-    device = extra.pop("device", "cpu")
     continuous = extra.pop("continuous_actions", True)
     clamp = extra.pop("clamp_actions", True)  # rounding of a tanh action at the bound must not fail VMAS's check
     try:
         return vmas.make_env(
             scenario,
             num_envs=int(num_envs),
-            device=device,
+            device="cpu",
             continuous_actions=bool(continuous),
             max_steps=int(max_steps),
             seed=int(seed),

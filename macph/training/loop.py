@@ -33,6 +33,7 @@ from macph.envs import make_vec_env
 from macph.envs.external import make_external
 from macph.envs.schedule import Schedule, paper_schedule
 from macph.learner import Learner
+from macph.learner.actions import head_kinds
 from macph.learner.learner import action_mask
 from macph.provenance import environment
 from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
@@ -169,6 +170,10 @@ class Trainer:
         external = make_env(cfg, log=self.log) if cfg.env is not None else None
         if external is not None:  # padded actions and a shared actor: refused here, not in the learner
             action_mask(external.spec, cfg.runs, cfg.learner.agent_groups(external.spec.n_agents))
+            try:  # learner.action against the env's spaces (tanh for a Discrete agent): a user's error, said now
+                head_kinds(cfg.learner.action, external.spec)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
             if cfg.n_agents != external.spec.n_agents:  # the record shows the env's real agent count
                 cfg = self.cfg = replace(cfg, n_agents=external.spec.n_agents)
         check_memory(cfg, None if external is None else external.spec)

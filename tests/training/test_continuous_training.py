@@ -52,3 +52,12 @@ def test_a_vmas_scenario_trains_resumes_and_evaluates(tmp_path, tiny) -> None:
     status, _ = run_training(resume=out, episodes=9, progress=False)
     assert status == "done" and np.load(out / "returns.npy").shape == (2, 9)
     assert np.isfinite(evaluate_run(out, episodes=2)["per_run"]).all()
+
+
+def test_a_tanh_head_for_discrete_agents_is_refused_before_anything_is_written(tmp_path, tiny) -> None:
+    from macph.configs import ConfigError
+
+    over = _over(tiny, **{"learner.action": "tanh"})
+    with pytest.raises(ConfigError, match="Discrete"):
+        run_training("maddpg", env=SPREAD, overrides=over, out=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run" / "config.yaml").exists()

@@ -134,6 +134,8 @@ def test_config_rules(tiny) -> None:
     assert cfg.env_kwargs == {"N": 4} and cfg.episode_length == 30 and cfg.scenario == "external"
     assert training_identity(cfg)["env"] == SPREAD
     assert "env" not in training_identity(build_config("maddpg", "navigation"))  # built-in identities unchanged
+    # n_agents with env is the env's record (the trainer writes the env's count); the env decides, not the identity
+    assert "n_agents" not in training_identity(build_config("maddpg", overrides={"env": SPREAD, "n_agents": 4}))
     for over, needle in (
         ({"env": SPREAD, "scenario": "navigation"}, "exclude each other"),
         ({"scenario": "external"}, "set env"),
@@ -141,7 +143,7 @@ def test_config_rules(tiny) -> None:
         ({"reward": "team"}, "needs env"),
         ({"env": SPREAD, "reward": "mine"}, "reward"),
         ({"env": SPREAD, "env_kwargs": [1]}, "env_kwargs"),
-        ({"env": SPREAD, "n_agents": 4}, "n_agents"),
+        ({"env": SPREAD, "convention": "pettingzoo"}, "convention"),
         ({"env": "mpe2.simple_spread_v4"}, "module:callable"),
         ({"env": "no_such_module_abc:f"}, "cannot import module"),
         ({"env": "tests.envs.test_external:Tiny", "env_kwargs.max_cycles": None}, "episode_length"),
