@@ -18,7 +18,7 @@ import numpy as np
 from macph.buffers.config import PER_RUN_FIELDS
 from macph.experiments import paper
 from macph.experiments.records import RunRecord, load_record, merge_runs, split_per_run
-from macph.metrics import eval_points, final_window, stage_bounds
+from macph.metrics import eval_points, stage_bounds
 from macph.metrics.intervals import Comparison, Interval, compare, verdict
 
 __all__ = [
@@ -61,8 +61,6 @@ def record_scores(rec: RunRecord, window: int | None = None) -> dict[str, np.nda
     if rec.episodes_done < int(rec.config["episodes"]):
         raise ValueError(f"{rec.path}: unfinished ({rec.episodes_done} of {rec.config['episodes']} episodes)")
     m = window if window is not None else paper.WINDOWS.get(paper.base_scenario(rec.scenario), 40)
-    if window is None and not rec.change_points:  # a run shorter than the paper's: its last third
-        m = final_window(rec.returns.shape[1] // rec.eval_every, m) or m
     try:
         return run_scores(rec.returns, rec.eval_every, m, rec.change_points)
     except ValueError as exc:
