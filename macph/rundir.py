@@ -138,8 +138,8 @@ def remove_stale_temp_files(folder: Path, every: bool = False) -> None:
 
 def _cause(exc: BaseException) -> str:
     """The reason of a failed write, in a few words (an OSError's strerror, else the message's first line)."""
-    if isinstance(exc, OSError) and (exc.strerror or exc.errno):
-        return exc.strerror or os.strerror(exc.errno)
+    if isinstance(exc, OSError) and (exc.strerror or exc.errno is not None):
+        return exc.strerror or os.strerror(exc.errno or 0)
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
 

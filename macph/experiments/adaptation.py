@@ -66,6 +66,12 @@ class ChangeRow:
     """Runs with a drop depth (a run whose pre-change level was below the new phase's random level has none)."""
     recovery: RecoverySummary
     pre_level: Interval
+    home: int | None = None
+    """The earlier phase of the same world when the change returns to one (None otherwise)."""
+    recovery_home: RecoverySummary | None = None
+    """Recovery to that phase's terminal level (L2Metrics' own reference: the previous block of the same task);
+    the secondary metric added in docs/readings.md's addendum. None when the world is new."""
+    recovery_home_times: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -166,10 +172,16 @@ def record_adaptation(rec: RunRecord, returns: np.ndarray | None = None) -> Reco
             )[0]
         else:
             m = None
-        from macph.metrics.adaptation import pre_change_level, recovery_time
+        from macph.metrics.adaptation import pre_change_level, recovery_time, recovery_to
 
         pre = pre_change_level(sub, c, bounds[k][0])
         times, recovered = recovery_time(sub, c, stop, bounds[k][0], w)
+        home = next((j for j in range(k, -1, -1) if k + 1 < len(phases) and phases[j] == phases[k + 1]), None)
+        home_times = home_summary = None
+        if home is not None:
+            level = pre_change_level(sub, bounds[home][1], bounds[home][0])
+            home_times, home_rec = recovery_to(sub, c, stop, level, w)
+            home_summary = summarize_recovery(home_times, home_rec)
         drop = None if m is None else m.drop_depth
         rows.append(
             ChangeRow(
@@ -185,6 +197,9 @@ def record_adaptation(rec: RunRecord, returns: np.ndarray | None = None) -> Reco
                 drop_runs=0 if drop is None else int(np.isfinite(drop).sum()),
                 recovery=summarize_recovery(times, recovered),
                 pre_level=interval(pre) if pre.size >= 2 else Interval(float(pre.mean()), math.nan, math.nan),
+                home=home,
+                recovery_home=home_summary,
+                recovery_home_times=home_times,
             )
         )
     regret = per_run = None

@@ -103,20 +103,24 @@ def _iv(x: np.ndarray | None) -> Interval | None:
 def _metrics_table(cells: list[Cell]) -> list[str]:
     lines = [
         "| method | AUC, change 1 | recovery, change 1 (recovered) | drop, change 1 | AUC, change 2 | recovery, change 2 "
-        "(recovered) | dynamic regret | stage 1 / 2 / 3 level | runs |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "(recovered) | recovery, change 2, to the stage-1 level (recovered) | dynamic regret | stage 1 / 2 / 3 level "
+        "| runs |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cells:
         if c.record is None or c.metrics is None or not c.metrics.changes:
-            lines.append(f"| {c.name} | not run yet: `{c.command}` |  |  |  |  |  |  |  |")
+            lines.append(f"| {c.name} | not run yet: `{c.command}` |  |  |  |  |  |  |  |  |")
             continue
         row = [c.name]
         for k in range(2):
             ch = c.metrics.changes[k] if k < len(c.metrics.changes) else None
             if ch is None:
-                row += ["-", "-"] + (["-"] if k == 0 else [])
+                row += ["-", "-", "-"]
                 continue
             row += [_vci(ch.auc), f"{_vci(ch.recovery.time)} ({ch.recovery.recovered}/{ch.recovery.runs})"]
+            if k == 1:
+                h = ch.recovery_home
+                row.append("-" if h is None else f"{_vci(h.time)} ({h.recovered}/{h.runs})")
             if k == 0:
                 row.append(
                     _vci(ch.drop)
@@ -195,7 +199,9 @@ def render_adaptation(root: str | Path) -> str:
         "Post-change AUC: the mean over the 5,000 episodes after the change of (R − R_rand) / (R_ref − R_rand) with "
         "the new world's scripted and random levels (1 = the reference, 0 = random, below 0 = worse than random). "
         "Recovery: episodes until the 500-episode moving average regains the pre-change level, censored at the phase "
-        "length + 1. Drop: (pre − min of that average over the window) / (pre − R_rand). Dynamic regret: the mean over "
+        "length + 1; for change 2 also to the stage-1 level (the same world's earlier level, L2Metrics' own "
+        "reference, added after the first runs: `docs/readings.md`). Drop: (pre − min of that average over the "
+        "window) / (pre − R_rand). Dynamic regret: the mean over "
         "the run of (R_ref − R) / (R_ref − R_rand), 0 = the reference throughout. Stage levels: the mean of each "
         "stage's last 10 evaluation points. Change 1 is into the changed world, change 2 back to the paper's. 95 % "
         'CIs over runs (rliable). Definitions: `docs/readings.md`, "The change suite".',

@@ -91,6 +91,10 @@ def adaptation_scores(rec: RunRecord) -> dict[str, np.ndarray]:
             out[f"recovery episodes after {at}{LOWER_IS_BETTER}"] = np.asarray(
                 ch.metrics.recovery_time, dtype=np.float64
             )
+        if ch.recovery_home_times is not None:
+            out[f"recovery episodes after {at} to this world's earlier level{LOWER_IS_BETTER}"] = np.asarray(
+                ch.recovery_home_times, dtype=np.float64
+            )
     if got.regret_per_run is not None:
         out[f"dynamic regret{LOWER_IS_BETTER}"] = np.asarray(got.regret_per_run, dtype=np.float64)
     return out

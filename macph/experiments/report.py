@@ -463,6 +463,9 @@ def _adaptation_section(groups: Sequence[Group]) -> list[str]:
                     vci(ch.pre_level),
                     vci(ch.auc),
                     f"{vci(ch.recovery.time)} ({ch.recovery.recovered}/{ch.recovery.runs})",
+                    "-"
+                    if ch.recovery_home is None
+                    else f"{vci(ch.recovery_home.time)} ({ch.recovery_home.recovered}/{ch.recovery_home.runs})",
                     drop,
                     vci(got.regret) if i == 0 else "",
                     str(g.runs) if i == 0 else "",
@@ -478,7 +481,9 @@ def _adaptation_section(groups: Sequence[Group]) -> list[str]:
         f"AUC: the mean over the W = {W} episodes after the change of (R − R_rand) / (R_ref − R_rand) with the new "
         "world's scripted and random levels (1 = the reference, 0 = random). Recovery: episodes until the "
         f"moving average (w = {w}) of the new phase regains the pre-change level (the mean of the last 10 % of the "
-        "previous phase), censored at the phase length + 1; (recovered/runs). Drop: (pre − min of that moving "
+        "previous phase), censored at the phase length + 1; (recovered/runs). Recovery to this world's earlier "
+        "level: the same, to the last 10 % of the last earlier phase in the same world (L2Metrics' own reference; "
+        "a return to the paper's world). Drop: (pre − min of that moving "
         "average over W) / (pre − R_rand). Regret: dynamic regret, the mean over the run of "
         "(R_ref − R) / (R_ref − R_rand) per phase (0 = the reference throughout, 1 = random). 95 % CIs over runs.",
         "",
@@ -491,6 +496,7 @@ def _adaptation_section(groups: Sequence[Group]) -> list[str]:
                 "Pre-change level",
                 "AUC",
                 "Recovery (recovered/runs)",
+                "Recovery to this world's earlier level",
                 "Drop",
                 "Regret",
                 "Runs",

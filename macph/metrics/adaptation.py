@@ -54,6 +54,7 @@ __all__ = [
     "post_change_auc",
     "pre_change_level",
     "recovery_time",
+    "recovery_to",
     "summarize",
     "summarize_change",
     "summarize_recovery",
@@ -306,12 +307,27 @@ def recovery_time(
     """
     arr = _returns(returns)
     c, stop = _phase(change, phase_end, arr.shape[1], first=1)
-    r_pre = pre_change_level(arr, c, prev_start)
+    return recovery_to(arr, c, stop, pre_change_level(arr, c, prev_start), ma_window)
+
+
+def recovery_to(
+    returns: np.ndarray, change: int, phase_end: int, level: float | np.ndarray, ma_window: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`recovery_time` against a given ``level`` (a scalar, or ``[R]`` one per run) instead of the
+    previous phase's: e.g. L2Metrics' own reference when the world returns to one trained in before, the
+    terminal level (:func:`pre_change_level`) of the last earlier phase of that world."""
+    arr = _returns(returns)
+    c, stop = _phase(change, phase_end, arr.shape[1], first=1)
+    lv = np.asarray(level, dtype=np.float64)
+    if lv.ndim == 0:
+        lv = np.full(arr.shape[0], float(lv))
+    if lv.shape != (arr.shape[0],) or not np.all(np.isfinite(lv)):
+        raise ValueError(f"level must be a finite scalar or one value per run ({arr.shape[0]}), got {lv.tolist()}")
     ma = phase_moving_average(arr, c, stop, ma_window)
-    target = r_pre - _REL_TOL * np.maximum(1.0, np.abs(r_pre))
-    hit = ma >= target[:, None]
-    recovered = hit.any(axis=1)
-    times = np.where(recovered, np.argmax(hit, axis=1), stop - c + 1).astype(np.int64)
+    target = lv - _REL_TOL * np.maximum(1.0, np.abs(lv))
+    hit: np.ndarray = ma >= target[:, None]
+    recovered: np.ndarray = np.asarray(hit.any(axis=1), dtype=bool)
+    times: np.ndarray = np.where(recovered, np.argmax(hit, axis=1), stop - c + 1).astype(np.int64)
     return times, recovered
 
 

@@ -371,3 +371,21 @@ def test_summaries_use_the_project_intervals(monkeypatch: pytest.MonkeyPatch) ->
     assert s.auc == Interval(0.5, 0.0, 1.0) and s.drop_depth == Interval(0.5, 0.0, 1.0)
     assert s.recovery.time == Interval(5.5, 0.0, 11.0) and s.recovery.recovered == 1
     assert all(c[2] == 200 for c in calls[-4:])
+
+
+def test_recovery_to_a_given_level_hand_computed() -> None:
+    # the phase [4, 10) of run 0 climbs 0, 1, ..., 5: with w = 1 it first reaches level 3 at e = 3;
+    # run 1 stays at 0 and never reaches 3: censored at L + 1 = 7
+    ret = np.zeros((2, 10))
+    ret[0, 4:] = np.arange(6)
+    times, recovered = A.recovery_to(ret, 4, 10, 3.0, 1)
+    np.testing.assert_array_equal(times, [3, 7])
+    np.testing.assert_array_equal(recovered, [True, False])
+    # one level per run: run 1's level 0 is met at once
+    times, recovered = A.recovery_to(ret, 4, 10, np.array([3.0, 0.0]), 1)
+    np.testing.assert_array_equal(times, [3, 0])
+    with pytest.raises(ValueError, match="level"):
+        A.recovery_to(ret, 4, 10, np.array([1.0, 2.0, 3.0]), 1)
+    # recovery_time is recovery_to the previous phase's terminal level
+    ret[:, :4] = 2.0
+    np.testing.assert_array_equal(A.recovery_time(ret, 4, 10, 0, 1)[0], A.recovery_to(ret, 4, 10, 2.0, 1)[0])
