@@ -266,6 +266,7 @@ def main() -> None:
     ap.add_argument("--no-compare", action="store_true", help="skip 5 runs lockstep vs one after another")
     ap.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL-shaped configuration")
     ap.add_argument("--only-benchmarl", action="store_true")
+    ap.add_argument("--benchmarl-compile", action="store_true", help="the BenchMARL-shaped runs with learner.compile")
     ap.add_argument("--benchmarl-iterations", type=int, default=2, help="timed BenchMARL iterations (6000 frames each)")
     ap.add_argument(
         "--benchmarl-ref",
@@ -469,6 +470,8 @@ def benchmarl_args(args, iterations: int, shared: bool = False) -> dict:
     extra = {**BENCHMARL_OVERRIDES, "learning_starts": frames_per_iter, "checkpoint_every": 10**6, "eval_every": 10}
     if shared:  # BenchMARL's defaults share_policy_params / share_param_critic: True
         extra["learner.share_params"] = True
+    if getattr(args, "benchmarl_compile", False):
+        extra["learner.compile"] = True
     return dict(
         preset="maddpg",
         scenario="navigation",
