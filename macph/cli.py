@@ -415,7 +415,8 @@ def reproduce(
     target: str = typer.Argument(
         ...,
         help="table2 | table3 | table4 | table5 | fig4 | fig5 | readings-navigation | readings-communication | "
-        "precision-navigation | all",
+        "precision-navigation | compile-navigation | suite-navigation | suite-communication "
+        "| all (macph.experiments.protocols)",
     ),
     scale: float = typer.Option(
         1.0, help="Shrink episodes and change points by this factor for a quick look (0 < scale <= 1)."

@@ -88,8 +88,8 @@ def _cells(root: Path) -> dict[tuple[str, str], list[Cell]]:
     return out
 
 
-def _vci(iv: Interval | None) -> str:
-    return "-" if iv is None else f"{iv.value:.2f} [{iv.low:.2f}, {iv.high:.2f}]"
+def _vci(iv: Interval | None, digits: int = 2) -> str:
+    return "-" if iv is None else f"{iv.value:.{digits}f} [{iv.low:.{digits}f}, {iv.high:.{digits}f}]"
 
 
 def _iv(x: np.ndarray | None) -> Interval | None:
@@ -117,10 +117,10 @@ def _metrics_table(cells: list[Cell]) -> list[str]:
             if ch is None:
                 row += ["-", "-", "-"]
                 continue
-            row += [_vci(ch.auc), f"{_vci(ch.recovery.time)} ({ch.recovery.recovered}/{ch.recovery.runs})"]
+            row += [_vci(ch.auc), f"{_vci(ch.recovery.time, 0)} ({ch.recovery.recovered}/{ch.recovery.runs})"]
             if k == 1:
                 h = ch.recovery_home
-                row.append("-" if h is None else f"{_vci(h.time)} ({h.recovered}/{h.runs})")
+                row.append("-" if h is None else f"{_vci(h.time, 0)} ({h.recovered}/{h.runs})")
             if k == 0:
                 row.append(
                     _vci(ch.drop)
@@ -169,7 +169,7 @@ def _verdict_table(cells: list[Cell], root: Path) -> list[str]:
         r = recov.get(id(c))
         lines.append(
             f"| {c.name} | {_vci(cmp.difference)} | {cmp.p_value:.3g} | {_verdict_word(cmp)} | "  # type: ignore[attr-defined]
-            f"{'-' if r is None else _vci(r.difference)} | `macph compare {c.path} {base.path}` |"  # type: ignore[attr-defined]
+            f"{'-' if r is None else _vci(r.difference, 0)} | `macph compare {c.path} {base.path}` |"  # type: ignore[attr-defined]
         )
     return lines
 

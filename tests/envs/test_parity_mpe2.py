@@ -86,8 +86,10 @@ def _rollout_mpe2(module, n_episodes: int, act_dim: int, action_type: str, seed:
 @pytest.mark.parametrize(
     "scenario, base, act_dim, action_type, n_episodes, kw",
     [
-        ("navigation", "simple_spread", 5, "continuous", N_EPISODES, {}),
-        ("navigation", "simple_spread", 5, "discrete", N_EPISODES, {}),
+        # navigation's long cases run under `make test-slow`; its 200-episode case (4 agents) stays by default
+        pytest.param("navigation", "simple_spread", 5, "continuous", N_EPISODES, {}, marks=pytest.mark.slow),
+        pytest.param("navigation", "simple_spread", 5, "discrete", N_EPISODES, {}, marks=pytest.mark.slow),
+        ("navigation", "simple_spread", 5, "discrete", 200, {}),
         ("communication", "simple_reference", 15, "continuous", N_EPISODES, {}),
         ("communication", "simple_reference", 15, "discrete", N_EPISODES, {}),
         ("navigation", "simple_spread", 5, "continuous", 200, {"N": 4}),

@@ -42,7 +42,7 @@ def test_reproduce_tiny_then_second_call_skips(tmp_path):
 
 
 def test_reproduce_refuses_a_different_scale_in_the_same_folder(tmp_path):
-    args = ["reproduce", "table3", "--runs", "1", "--out", str(tmp_path), "--no-progress"]
+    args = ["reproduce", "table3", "--runs", "1", "--out", str(tmp_path), "--no-progress", "--only", "macph"]
     assert runner.invoke(app, [*args, "--scale", "0.002"]).exit_code == 0
     res = runner.invoke(app, [*args, "--scale", "0.003"])
     assert res.exit_code == 2 and "different config" in res.output

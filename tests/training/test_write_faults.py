@@ -30,6 +30,9 @@ FAULTS = {
     "EIO": (OSError(errno.EIO, os.strerror(errno.EIO)), "Input/output error"),
     "EROFS": (OSError(errno.EROFS, os.strerror(errno.EROFS)), "Read-only file system"),
 }
+EVERY_WRITE = [pytest.param(f, marks=() if f == "ENOSPC" else pytest.mark.slow) for f in sorted(FAULTS)]
+"""The faults for the loops over every write: one in the default suite (the path is the same for each errno),
+all three under ``make test-slow``."""
 
 
 class _FailingFile:
@@ -104,7 +107,7 @@ def reference(tmp_path_factory) -> tuple[np.ndarray, int]:
     return load_record(out).returns.copy(), counter.count
 
 
-@pytest.mark.parametrize("fault", sorted(FAULTS))
+@pytest.mark.parametrize("fault", EVERY_WRITE)
 def test_each_write_of_a_training_fails_cleanly_and_a_rerun_recovers(tmp_path, monkeypatch, reference, fault):
     returns, writes = reference
     assert writes >= 10  # config, meta, evals, 2 checkpoints with their records, summary
@@ -211,7 +214,7 @@ def finished(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.mark.parametrize("fault", sorted(FAULTS))
+@pytest.mark.parametrize("fault", EVERY_WRITE)
 def test_each_write_of_a_report_fails_cleanly(tmp_path, monkeypatch, finished, fault):
     from macph.experiments.runner import write_report_folder
 
