@@ -118,3 +118,50 @@ def _compiled_twin(preset: str, scenario: str, tmp: Path) -> None:
 @pytest.mark.parametrize("scenario", ["navigation", "communication-ns"])
 def test_the_compiled_twin_of_every_case(preset: str, scenario: str, tmp_path: Path) -> None:
     _compiled_twin(preset, scenario, tmp_path)
+
+
+def _eager_and_compiled(preset: str, tmp: Path, **over: object) -> tuple[np.ndarray, np.ndarray]:
+    """The same short training eager and compiled: parameters after the updates, and the compiled learner's
+    proof that it compiled."""
+    from macph.training.config import build_config
+    from macph.training.loop import Trainer
+    from tests.training.test_determinism import TINY
+
+    traces = []
+    for compiled in (False, True):
+        base = {k: v for k, v in TINY.items() if k != "change_points"}
+        cfg = build_config(preset, overrides={**base, **over, "learner.compile": compiled})
+        trainer = Trainer(cfg, tmp / f"c{int(compiled)}", progress=False, log=lambda m: None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            assert trainer.train(until=4) == "paused" and trainer.state.updates >= 3
+        fns = trainer.learner._fns
+        assert fns.compiled is compiled and fns.fallback is None
+        L = trainer.learner
+        traces.append(torch.cat([p.detach().reshape(-1) for p in L.actor + L.critic]).numpy())
+    return traces[0], traces[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["maddpg", "macph", "matd3"])
+def test_the_compiled_update_trains_a_continuous_pettingzoo_env_like_eager(preset: str, tmp_path: Path) -> None:
+    """A third-party env with Box actions (mpe2 simple_spread, continuous): tanh heads, Gaussian or parameter
+    noise, MATD3's clipped smoothing, through the compiled update; its parameters match eager's to the
+    snapshot's float32 tolerance."""
+    pytest.importorskip("mpe2")
+    if compiled_mod.compiler_problem(torch.device("cpu")) is not None:
+        pytest.skip("no C++ compiler")
+    over = {"env": "mpe2.simple_spread_v4:parallel_env", "env_kwargs.continuous_actions": True, "episode_length": 25}
+    eager, comp = _eager_and_compiled(preset, tmp_path, **over)
+    np.testing.assert_allclose(comp, eager, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.slow
+def test_the_compiled_update_trains_a_vmas_scenario_like_eager(tmp_path: Path) -> None:
+    """VMAS (batched worlds, Box(-1, 1) actions) through the compiled update, against eager."""
+    pytest.importorskip("vmas")
+    if compiled_mod.compiler_problem(torch.device("cpu")) is not None:
+        pytest.skip("no C++ compiler")
+    over = {"env": "vmas:simple_spread", "env_kwargs.max_steps": 25, "episode_length": 25}
+    eager, comp = _eager_and_compiled("maddpg", tmp_path, **over)
+    np.testing.assert_allclose(comp, eager, rtol=RTOL, atol=ATOL)

@@ -74,6 +74,10 @@ MASKED = EnvSpec(n_agents=2, obs_dim=6, act_heads=(5,), act_mask=((True,) * 5, (
     ],
 )
 def test_acting_and_updating_name_their_device(preset: str, spec: EnvSpec, over: dict) -> None:
+    _no_host_factories(preset, spec, over)
+
+
+def _no_host_factories(preset: str, spec: EnvSpec, over: dict) -> Learner:
     cfg = make_preset(preset, batch_size=192, **over)
     L = Learner(cfg, spec, 2, 0, device="cpu")
     N, od, ad = spec.n_agents, spec.obs_dim, spec.act_dim
@@ -92,6 +96,7 @@ def test_acting_and_updating_name_their_device(preset: str, spec: EnvSpec, over:
         for _ in range(3):
             L.update(buf, 0.5)
     assert not mode.calls, "factory calls without a device:\n" + "\n".join(sorted(set(mode.calls)))
+    return L
 
 
 def test_the_mode_catches_a_factory_call_without_a_device() -> None:
@@ -127,3 +132,15 @@ def test_state_is_saved_on_the_host_and_restores_in_place() -> None:
     M.load_state_dict(sd)
     assert all(torch.equal(a, b) for a, b in zip(L.actor, M.actor))
     assert L.device == M.device == torch.device("cpu")
+
+
+@pytest.mark.slow
+def test_the_compiled_update_names_its_device() -> None:
+    """The compiled path (its wrappers, the drawn noise it takes in, the eager redo of a step) under the same
+    check; slow because inductor compiles the graphs first (about a minute on one core)."""
+    from macph.learner import compiled as compiled_mod
+
+    if compiled_mod.compiler_problem(torch.device("cpu")) is not None:
+        pytest.skip("no C++ compiler")
+    fns = _no_host_factories("macph", NAV, {"compile": True})._fns
+    assert fns.compiled and fns.fallback is None  # it compiled: a fallback would pass as eager
