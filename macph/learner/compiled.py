@@ -52,6 +52,21 @@ def _use_cache_dir() -> None:
     os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(cache_dir())
 
 
+RECOMPILE_LIMIT = 512
+"""Dynamo's per-function graph limit while macph compiles (torch's default is 8). The three functions are
+bound methods of a :class:`~macph.learner.learner.Learner`, so every learner made in one process (each job of
+``macph reproduce`` or a grid, each test) adds a graph for the same code; past torch's limit the next learner
+would fall back to eager halfway through a study."""
+
+
+def _raise_recompile_limit() -> None:
+    import torch._dynamo
+
+    cfg = torch._dynamo.config
+    cfg.recompile_limit = max(cfg.recompile_limit, RECOMPILE_LIMIT)
+    cfg.accumulated_recompile_limit = max(cfg.accumulated_recompile_limit, 8 * RECOMPILE_LIMIT)
+
+
 def _macph_cache_dir() -> Path:
     return Path.home() / ".cache" / "macph" / "inductor"
 
@@ -145,6 +160,7 @@ class UpdateFns:
                 self.fail("setup", problem)
             else:
                 _use_cache_dir()
+                _raise_recompile_limit()
         on = self.enabled and self.fallback is None
         self.critic = _Fn(self, critic_loss, "critic loss", on)
         self.actor = _Fn(self, actor_loss, "actor loss", on)

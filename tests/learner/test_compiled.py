@@ -117,6 +117,8 @@ def _compiled_twin(preset: str, scenario: str, tmp: Path) -> None:
 @pytest.mark.parametrize("preset", ["ddpg", "maddpg", "matd3", "mac", "map", "mah", "macph-td3"])
 @pytest.mark.parametrize("scenario", ["navigation", "communication-ns"])
 def test_the_compiled_twin_of_every_case(preset: str, scenario: str, tmp_path: Path) -> None:
+    """Fourteen learners compiled in one process: more than torch's default recompile limit of 8 graphs per
+    function (compiled.RECOMPILE_LIMIT), so a fallback after the eighth fails here."""
     _compiled_twin(preset, scenario, tmp_path)
 
 
