@@ -234,7 +234,7 @@ def render_adaptation(root: str | Path) -> str:
         worse = [c.name for c, cmp in rows if _verdict_word(cmp) == "adapts worse"]
         lines.append(
             f"- {scenario} `{kind}`: better: {', '.join(better) or 'none'}; worse: {', '.join(worse) or 'none'}; "
-            f"the rest inconclusive ({len(rows)} mechanisms ran)"
+            f"the rest inconclusive ({len(rows)} mechanism{'' if len(rows) == 1 else 's'} ran)"
         )
     lines += ["", "**Which method is best per change kind (highest mean AUC after the first change)?**", ""]
     bests = []
