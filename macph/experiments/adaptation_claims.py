@@ -19,7 +19,7 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
-from macph.experiments.protocols import PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
+from macph.experiments.protocols import MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
 from macph.metrics.intervals import Interval, compare, interval
 from macph.rundir import atomic_write_bytes
@@ -249,8 +249,54 @@ def render_adaptation(root: str | Path) -> str:
         lines.append(f"- {bests[0]} has the highest mean AUC in every cell (whether it stands out: above)")
     else:
         lines.append(f"- no: the best differs between cells ({', '.join(sorted(set(b for b in bests if b)))})")
-    lines.append("")
+    lines += ["", *_best_mechanism(cells), ""]
     return "\n".join(lines)
+
+
+def best_mechanism(cells: dict[tuple[str, str], list[Cell]]) -> tuple[str | None, dict[str, list[float]]]:
+    """The pre-registered pick (docs/readings.md, "The adaptation study"): the mechanism whose mean over the
+    study's cells of (its mean post-change AUC − MADDPG's) is highest; None until every mechanism has run in
+    every cell. Also each mechanism's per-cell differences so far."""
+    diffs: dict[str, list[float]] = {name: [] for name in MECHANISMS}
+    complete = True
+    for cs in cells.values():
+        base = next((c for c in cs if c.label == BASELINE), None)
+        b = None if base is None else base.auc()
+        for name in MECHANISMS:
+            c = next((c for c in cs if c.label == f"{BASELINE}-{name}"), None)
+            a = None if c is None else c.auc()
+            if a is None or b is None:
+                complete = False
+                continue
+            diffs[name].append(float(np.mean(a) - np.mean(b)))
+    if not complete or not cells:
+        return None, diffs
+    return max(diffs, key=lambda n: float(np.mean(diffs[n]))), diffs
+
+
+def _best_mechanism(cells: dict[tuple[str, str], list[Cell]]) -> list[str]:
+    pick, diffs = best_mechanism(cells)
+    lines = [
+        "**The pre-registered next step: the best mechanism on MACPH** (the highest mean over the "
+        f"{len(cells)} cells of the mechanism's AUC difference to MADDPG; docs/readings.md)",
+        "",
+    ]
+    for name, d in diffs.items():
+        mean = f"mean {np.mean(d):+.2f}" if d else "none yet"
+        lines.append(
+            f"- {BASELINE} + {name}: {len(d)} of {len(cells)} cells, {mean} ({', '.join(f'{x:+.2f}' for x in d)})"
+        )
+    if pick is None:
+        missing = sum(len(cells) - len(d) for d in diffs.values())
+        lines += ["", f"Not decidable yet: {missing} mechanism cells have not run."]
+    else:
+        how = (
+            "MACPH's APSN and Huber loss with ERE in place of CERB (ERE is a uniform-replay sampler)"
+            if pick == "ere"
+            else f"MACPH with {pick}"
+        )
+        lines += ["", f"The pick: **{pick}**; next, {how} on every cell."]
+    return lines
 
 
 def write_adaptation(path: str | Path, root: str | Path) -> Path:

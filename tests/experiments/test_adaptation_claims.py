@@ -53,3 +53,29 @@ def test_adaptation_md_judges_each_method_against_maddpg(tmp_path: Path) -> None
     best = text.split("**Which method is best per change kind")[1]
     assert "communication `rot180`: MACPH (AUC 0.7" in best and "stands out" in best
     assert "not run yet: `macph reproduce suite-navigation --only navigation-offset-maddpg" in text
+
+
+class _FakeCell:
+    def __init__(self, label: str, auc: list[float] | None) -> None:
+        self.label, self._auc = label, auc
+
+    def auc(self) -> np.ndarray | None:
+        return None if self._auc is None else np.array(self._auc)
+
+
+def test_the_best_mechanism_is_the_highest_mean_auc_difference_over_the_cells() -> None:
+    from macph.experiments.adaptation_claims import best_mechanism
+    from macph.experiments.protocols import MECHANISMS
+
+    # two cells; MADDPG's mean AUC 0.0 and 1.0; every mechanism +k*0.1 in cell 1, and in cell 2 ERE +0.5, the rest -0.2
+    names = list(MECHANISMS)
+    cell1 = [_FakeCell("maddpg", [-0.1, 0.1])] + [_FakeCell(f"maddpg-{n}", [0.1 * k]) for k, n in enumerate(names)]
+    cell2 = [_FakeCell("maddpg", [1.0])] + [_FakeCell(f"maddpg-{n}", [1.5 if n == "ere" else 0.8]) for n in names]
+    cells = {("communication", "rot180"): cell1, ("communication", "rot90_one"): cell2}
+    pick, diffs = best_mechanism(cells)  # type: ignore[arg-type]
+    # means: reset (0 - 0.2)/2 = -0.1, shrink (0.1 - 0.2)/2, redo (0.2 - 0.2)/2 = 0, ere (0.3 + 0.5)/2 = 0.4, lnwd (0.4 - 0.2)/2
+    assert pick == "ere"
+    np.testing.assert_allclose(diffs["ere"], [0.3, 0.5])
+    np.testing.assert_allclose(diffs["lnwd"], [0.4, -0.2])
+    cell2[-1] = _FakeCell("maddpg-lnwd", None)  # one mechanism cell missing: no pick yet
+    assert best_mechanism(cells)[0] is None  # type: ignore[arg-type]
