@@ -15,6 +15,7 @@ Every function takes plain arrays; ``rliable`` and ``scipy`` are imported when f
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from typing import Literal
@@ -126,7 +127,9 @@ def welch(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
     if va + vb == 0:
         return float("nan"), float("nan"), float("nan")
-    res = stats.ttest_ind(a, b, equal_var=False)
+    with warnings.catch_warnings():  # one constant group (e.g. every run censored alike): scipy warns of
+        warnings.simplefilter("ignore", RuntimeWarning)  # precision loss in its variance, which is exactly 0
+        res = stats.ttest_ind(a, b, equal_var=False)
     df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
     return float(res.statistic), float(df), float(res.pvalue)
 
