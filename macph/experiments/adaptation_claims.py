@@ -240,11 +240,22 @@ def render_adaptation(root: str | Path) -> str:
     bests = []
     for (scenario, kind), cs in cells.items():
         best, text = _best(cs)
-        bests.append(None if best is None else best.label)
+        bests.append(None if best is None else best.name)
         lines.append(f"- {scenario} `{kind}`: {text}")
     lines += ["", "**Is anything best everywhere?**", ""]
     if any(b is None for b in bests):
-        lines.append("- not every cell has run yet")
+        ran = [b for b in bests if b is not None]
+        so_far = (
+            ""
+            if not ran
+            else f"; in the {len(ran)} that have, "
+            + (
+                f"{ran[0]} has the highest mean AUC in each"
+                if len(set(ran)) == 1
+                else f"the best differs ({', '.join(sorted(set(ran)))})"
+            )
+        )
+        lines.append(f"- not every cell has run yet{so_far}")
     elif len(set(bests)) == 1:
         lines.append(f"- {bests[0]} has the highest mean AUC in every cell (whether it stands out: above)")
     else:
