@@ -354,6 +354,14 @@ def _space_signature(sp: AgentSpace) -> tuple:
     return (sp.name, sp.obs_size, sp.obs_flatten, sp.act_kind, sp.act_size, sp.act_start, box)
 
 
+def check_sizes(num_worlds: object, reward: str) -> None:
+    """The checks every vectorised third-party env makes of its arguments (ExternalVecEnv, VmasVecEnv)."""
+    if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+        raise ValueError(f"num_worlds must be an int >= 1, got {num_worlds!r}")
+    if reward not in ("own", "team"):
+        raise ConfigError(f"reward must be 'own' or 'team', got {reward!r}")
+
+
 def _callable_name(f: Any) -> str:
     return f if isinstance(f, str) else getattr(f, "__module__", "?") + ":" + getattr(f, "__qualname__", repr(f))
 
@@ -405,10 +413,7 @@ class ExternalVecEnv:
         change_points: Sequence[int] = (),
         env_change: str | Callable[[Any, int], Any] | None = None,
     ) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise ValueError(f"num_worlds must be an int >= 1, got {num_worlds!r}")
-        if reward not in ("own", "team"):
-            raise ConfigError(f"reward must be 'own' or 'team', got {reward!r}")
+        check_sizes(num_worlds, reward)
         if callable(env) and not isinstance(env, str):
             factory: Callable[..., Any] = env
             self.ref = getattr(env, "__module__", "?") + ":" + getattr(env, "__qualname__", repr(env))

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from ..configs import ConfigError
-from .external import AgentSpace, ExternalVecEnv, _agent_space, describe_spaces, seed_for, spec_of
+from .external import AgentSpace, ExternalVecEnv, _agent_space, check_sizes, describe_spaces, seed_for, spec_of
 
 __all__ = ["VMAS_PREFIX", "VmasVecEnv", "is_vmas", "to_gymnasium", "vmas_probe", "vmas_scenario"]
 
@@ -193,10 +193,7 @@ class VmasVecEnv(ExternalVecEnv):
         change_points: Sequence[int] = (),
         env_change: str | Callable[[Any, int], Any] | None = None,
     ) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise ValueError(f"num_worlds must be an int >= 1, got {num_worlds!r}")
-        if reward not in ("own", "team"):
-            raise ConfigError(f"reward must be 'own' or 'team', got {reward!r}")
+        check_sizes(num_worlds, reward)
         if phases is not None or env_change is not None or len(tuple(change_points or ())):
             raise ConfigError(f"env {env}: non-stationary VMAS envs (env_phases, env_change) are not supported yet")
         self.ref = self.name = str(env).strip()
