@@ -46,7 +46,8 @@ class Cell:
 
     @property
     def name(self) -> str:
-        return paper.paper_name(self.label) if "-" not in self.label else self.label.replace("-", " + ", 1)
+        preset, _, mechanism = self.label.partition("-")
+        return paper.paper_name(preset) + (f" + {mechanism}" if mechanism else "")
 
     def auc(self, change: int = 0) -> np.ndarray | None:
         if self.metrics is None or len(self.metrics.changes) <= change:
@@ -236,6 +237,7 @@ def render_adaptation(root: str | Path) -> str:
             f"- {scenario} `{kind}`: better: {', '.join(better) or 'none'}; worse: {', '.join(worse) or 'none'}; "
             f"the rest inconclusive ({len(rows)} mechanism{'' if len(rows) == 1 else 's'} ran)"
         )
+    lines += _on_macph(cells)
     lines += ["", "**Which method is best per change kind (highest mean AUC after the first change)?**", ""]
     bests = []
     for (scenario, kind), cs in cells.items():
@@ -283,6 +285,28 @@ def best_mechanism(cells: dict[tuple[str, str], list[Cell]]) -> tuple[str | None
     if not complete or not cells:
         return None, diffs
     return max(diffs, key=lambda n: float(np.mean(diffs[n]))), diffs
+
+
+def _on_macph(cells: dict[tuple[str, str], list[Cell]]) -> list[str]:
+    """The pre-registered last step's question: MACPH + the picked mechanism against MACPH, per cell."""
+    labels = sorted({c.label for cs in cells.values() for c in cs if c.label.startswith("macph-")})
+    lines: list[str] = []
+    for label in labels:
+        name = paper.paper_name("macph") + " + " + label.partition("-")[2]
+        lines += ["", f"**Does the best mechanism add to MACPH ({name} against MACPH)?**", ""]
+        for (scenario, kind), cs in cells.items():
+            c = next((c for c in cs if c.label == label), None)
+            m = next((c for c in cs if c.label == "macph"), None)
+            a, b = (None if c is None else c.auc()), (None if m is None else m.auc())
+            if a is None or b is None:
+                lines.append(f"- {scenario} `{kind}`: not run yet" + ("" if c is None else f": `{c.command}`"))
+                continue
+            cmp = compare(a, b)
+            lines.append(
+                f"- {scenario} `{kind}`: AUC {_vci(cmp.difference)} (p {cmp.p_value:.2g}): {_verdict_word(cmp)}; "
+                f"`macph compare {c.path} {m.path}`"  # type: ignore[union-attr]
+            )
+    return lines
 
 
 def _best_mechanism(cells: dict[tuple[str, str], list[Cell]]) -> list[str]:

@@ -166,6 +166,25 @@ MECHANISMS: dict[str, dict] = {
 }
 """The adaptation mechanisms of docs/readings.md (M1-M5) at their published defaults: name -> switches. The study
 trains MADDPG with each (job label ``maddpg-<name>``)."""
+BEST_MECHANISM: str | None = None
+"""The pre-registered "best mechanism on MACPH" (docs/readings.md, "The adaptation study"): a name of
+:data:`MECHANISMS`, set by hand from ``macph adaptation``'s "pre-registered next step" once every mechanism had
+run in every cell; None before. When set, each suite protocol also trains MACPH with it (job label
+``macph-<name>``, overrides :func:`macph_with`)."""
+
+
+def macph_with(name: str) -> dict:
+    """The overrides that add mechanism ``name`` to MACPH: its switches, and for ERE (a uniform-replay sampler,
+    which does not combine with CERB) uniform replay in place of CERB, so MACPH's APSN and Huber loss with ERE,
+    as pre-registered."""
+    if name not in MECHANISMS:
+        raise ValueError(f"unknown mechanism {name!r}; valid: {', '.join(MECHANISMS)}")
+    over = dict(MECHANISMS[name])
+    if name == "ere":
+        over["learner.replay.kind"] = "uniform"
+    return over
+
+
 SUITE_WINDOW = 10
 """M for a suite job's per-stage final windows: the last 10 evaluation points (5,000 episodes) of each stage."""
 
@@ -185,13 +204,17 @@ def suite_job(scenario: str, kind: str, preset: str, label: str | None = None, o
     )
 
 
-def _suite(scenario: str) -> Protocol:
+def _suite(scenario: str, best: str | None = None) -> Protocol:
     jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
     jobs += tuple(
         suite_job(scenario, kind, "maddpg", f"maddpg-{name}", over)
         for kind in STUDY_KINDS[scenario]
         for name, over in MECHANISMS.items()
     )
+    if best is not None:  # the pre-registered last step (BEST_MECHANISM)
+        jobs += tuple(
+            suite_job(scenario, kind, "macph", f"macph-{best}", macph_with(best)) for kind in STUDY_KINDS[scenario]
+        )
     return Protocol(
         f"suite-{scenario}",
         f"Adaptation to changes that break a stale policy, {scenario} (docs/suite.md)",
@@ -227,8 +250,8 @@ PROTOCOLS: dict[str, Protocol] = {
     "readings-communication": _readings("communication", 30_000, 20, "Table 3"),
     "precision-navigation": _precision("navigation", 60_000, 40, "Table 2"),
     "compile-navigation": _compiled("navigation", 60_000, 40, "Table 2"),
-    "suite-navigation": _suite("navigation"),
-    "suite-communication": _suite("communication"),
+    "suite-navigation": _suite("navigation", BEST_MECHANISM),
+    "suite-communication": _suite("communication", BEST_MECHANISM),
 }
 """Every reproducible target by name."""
 

@@ -79,3 +79,23 @@ def test_the_best_mechanism_is_the_highest_mean_auc_difference_over_the_cells() 
     np.testing.assert_allclose(diffs["lnwd"], [0.4, -0.2])
     cell2[-1] = _FakeCell("maddpg-lnwd", None)  # one mechanism cell missing: no pick yet
     assert best_mechanism(cells)[0] is None  # type: ignore[arg-type]
+
+
+def test_the_picked_mechanism_on_macph_is_judged_against_macph(tmp_path: Path, monkeypatch) -> None:
+    from macph.experiments import adaptation_claims
+    from macph.experiments.protocols import PROTOCOLS, _suite
+
+    monkeypatch.setattr(
+        adaptation_claims, "PROTOCOLS", {**PROTOCOLS, "suite-communication": _suite("communication", "ere")}
+    )
+    root = tmp_path / "scale1"
+    _suite_run(root, "rot180", "maddpg", "maddpg", -60.0, 0)
+    _suite_run(root, "rot180", "macph", "macph", -30.0, 1)  # AUC (−30 + 72.5) / 59.8 ≈ 0.71
+    _suite_run(root, "rot180", "macph-ere", "macph", -45.0, 2)  # (−45 + 72.5) / 59.8 ≈ 0.46: 0.25 below MACPH
+    text = write_adaptation(tmp_path / "ADAPTATION.md", root).read_text()
+    q = text.split("**Does the best mechanism add to MACPH (MACPH + ere against MACPH)?**")[1].split("**")[0]
+    line = next(x for x in q.splitlines() if "communication `rot180`" in x)
+    assert "AUC -0.2" in line and "adapts worse" in line
+    assert "communication `rot90_one`: not run yet: `macph reproduce suite-communication --only " in q
+    section = text.split("### communication, `rot180`")[1].split("###")[0]
+    assert any(x.startswith("| MACPH + ere |") for x in section.splitlines())  # in the tables and verdicts too

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from macph.envs.suite import CHANGE_KINDS, RHO_GATE, SUITE_CHANGE_POINTS, SUITE_EPISODES, suite_kinds, suite_schedule
 from macph.experiments.adaptation import record_adaptation, windows
@@ -69,3 +70,18 @@ def test_a_suite_job_runs_end_to_end_and_its_report_has_the_adaptation_metrics(t
     np.testing.assert_allclose(scores["AUC after change 1 (episode 200)"], first.metrics.auc)
     text = format_comparison("a", "b", compare_scores(scores, scores, reps=200))
     assert "| AUC after change 1 (episode 200) |" in text and "A better than B" in text
+
+
+def test_the_picked_mechanism_adds_macph_jobs_and_ere_replaces_cerb() -> None:
+    from macph.experiments.protocols import BEST_MECHANISM, MECHANISMS, _suite, macph_with
+
+    assert BEST_MECHANISM is None or BEST_MECHANISM in MECHANISMS
+    base = _suite("navigation")
+    with_ere = _suite("navigation", "ere")
+    added = with_ere.jobs[len(base.jobs) :]
+    assert [j.name for j in added] == [f"navigation-{k}-macph-ere" for k in STUDY_KINDS["navigation"]]
+    assert all(j.preset == "macph" for j in added)
+    assert added[0].overrides["learner.replay.kind"] == "uniform" and added[0].overrides["learner.ere.enabled"]
+    assert "learner.replay.kind" not in macph_with("reset")  # the others keep CERB
+    with pytest.raises(ValueError, match="unknown mechanism"):
+        macph_with("resets")
