@@ -12,6 +12,7 @@ import functools
 import signal
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 from typer.core import TyperCommand
@@ -27,7 +28,7 @@ app = typer.Typer(
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError)
 
 
-def _fail(msg: str) -> None:
+def _fail(msg: object) -> NoReturn:
     typer.echo(f"error: {_one_line(msg)}", err=True)
     raise typer.Exit(2)
 
@@ -467,7 +468,7 @@ def reproduce(
         files = run_reproduce(
             target,
             scale=scale,
-            out=out,
+            out=out or Path("results"),  # never None: --out has a default
             runs=runs,
             jobs=jobs,
             use_ray=ray,
@@ -570,7 +571,9 @@ def _interrupted_exit(exc: BaseException) -> int:
     _said.append(True)
     signum = getattr(exc, "signum", None)
     if signum is None:
-        signum = (state.last_stop_signal() if stopped else None) or (_signals[0] if _signals else signal.SIGINT)
+        signum = (state.last_stop_signal() if stopped and state is not None else None) or (
+            _signals[0] if _signals else signal.SIGINT
+        )
     return 128 + int(signum)
 
 
@@ -598,7 +601,7 @@ def main() -> None:
     try:  # typer >= 0.20 carries its own copy of click
         from typer._click.exceptions import UsageError
     except ImportError:  # pragma: no cover - older typer on the real click
-        from click.exceptions import UsageError
+        from click.exceptions import UsageError  # type: ignore[assignment]
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
     try:

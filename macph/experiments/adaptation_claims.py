@@ -21,7 +21,7 @@ from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
 from macph.experiments.protocols import MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
-from macph.metrics.intervals import Interval, compare, interval
+from macph.metrics.intervals import Comparison, Interval, compare, interval
 from macph.rundir import atomic_write_bytes
 
 __all__ = ["MARKER", "Cell", "render_adaptation", "write_adaptation"]
@@ -135,9 +135,9 @@ def _metrics_table(cells: list[Cell]) -> list[str]:
     return lines
 
 
-def _against(cells: list[Cell], metric: str = "auc") -> list[tuple[Cell, object]]:
+def _against(cells: list[Cell], metric: str = "auc") -> list[tuple[Cell, Comparison | None]]:
     base = next((c for c in cells if c.label == BASELINE), None)
-    out = []
+    out: list[tuple[Cell, Comparison | None]] = []
     for c in cells:
         if c is base or base is None:
             continue
@@ -146,9 +146,9 @@ def _against(cells: list[Cell], metric: str = "auc") -> list[tuple[Cell, object]
     return out
 
 
-def _verdict_word(cmp: object, lower_better: bool = False) -> str:
-    d = cmp.difference  # type: ignore[attr-defined]
-    n = min(len(cmp.scores_a), len(cmp.scores_b))  # type: ignore[attr-defined]
+def _verdict_word(cmp: Comparison, lower_better: bool = False) -> str:
+    d = cmp.difference
+    n = min(len(cmp.scores_a), len(cmp.scores_b))
     up, down = d.low > 0, d.high < 0
     if lower_better:
         up, down = down, up
@@ -169,15 +169,14 @@ def _verdict_table(cells: list[Cell], root: Path) -> list[str]:
             continue
         r = recov.get(id(c))
         lines.append(
-            f"| {c.name} | {_vci(cmp.difference)} | {cmp.p_value:.3g} | {_verdict_word(cmp)} | "  # type: ignore[attr-defined]
-            f"{'-' if r is None else _vci(r.difference, 0)} | `macph compare {c.path} {base.path}` |"  # type: ignore[attr-defined]
+            f"| {c.name} | {_vci(cmp.difference)} | {cmp.p_value:.3g} | {_verdict_word(cmp)} | "
+            f"{'-' if r is None else _vci(r.difference, 0)} | `macph compare {c.path} {base.path}` |"
         )
     return lines
 
 
 def _best(cells: list[Cell]) -> tuple[Cell | None, str]:
-    ran = [(c, c.auc()) for c in cells]
-    ran = [(c, a) for c, a in ran if a is not None]
+    ran = [(c, a) for c in cells if (a := c.auc()) is not None]
     if len(ran) < 2:
         return None, "not enough methods have run"
     ran.sort(key=lambda ca: -float(np.mean(ca[1])))
@@ -223,7 +222,7 @@ def render_adaptation(root: str | Path) -> str:
                 "not run yet"
                 if cmp is None
                 else f"AUC {_vci(cmp.difference)} (p {cmp.p_value:.2g}): {_verdict_word(cmp)}"
-            )  # type: ignore[attr-defined]
+            )
         )
     lines += ["", "**Does any mechanism beat no mechanism (MADDPG + mechanism against MADDPG)?**", ""]
     for (scenario, kind), cs in cells.items():

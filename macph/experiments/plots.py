@@ -162,6 +162,7 @@ def plot_zoom(
     total = max(done, episodes or 0)
     # A run in progress may not have reached every change point yet: zoom only on those it has.
     cps = [int(c) for c in change_points if c < total]
+    spans: list[tuple[int, int, int | None]]
     if cps:
         spans = []
         bounds = stage_bounds(cps, total)
@@ -172,13 +173,13 @@ def plot_zoom(
         span = last_episodes if last_episodes else max(every, done // 4)
         spans = [(max(0, done - span), max(done, 1), None)]
     fig = _new_figure(max(5.0, 4.5 * len(spans)), 4.0)
-    for i, (lo, hi, c) in enumerate(spans):
+    for i, (lo, hi, cp) in enumerate(spans):
         ax = fig.add_subplot(1, len(spans), i + 1)
         _draw_series(ax, series, every, lo, hi)
-        if c is None:
+        if cp is None:
             _mark_references(ax, {k: v for k, v in (references or {}).items() if k.startswith("scripted")})
         else:
-            _mark_changes(ax, [c])
+            _mark_changes(ax, [cp])
         ax.set_xlim(lo, hi)
         ax.set_xlabel(f"episode (mean of every {every})")
         if i == 0:

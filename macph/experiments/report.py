@@ -264,7 +264,7 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
                 )
             continue
         for i, s in enumerate(r.stages):
-            ps = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
+            pstage = r.paper.stages[i] if r.paper and i < len(r.paper.stages) else None
             body.append(
                 [
                     r.label if i == 0 else "",
@@ -276,9 +276,9 @@ def _nonstationary_section(scenario: str, rows: Sequence[NonStationaryRow]) -> l
                     _ep(s.converged_episode),
                     _f(r.stage_greedy[i] if i < len(r.stage_greedy) else None),
                     _pct(r.perf_change_rate) if i == 0 else "",
-                    _f(ps.mean if ps else None),
-                    _f(ps.std if ps else None),
-                    _ep(ps.converged_episode if ps else None),
+                    _f(pstage.mean if pstage else None),
+                    _f(pstage.std if pstage else None),
+                    _ep(pstage.converged_episode if pstage else None),
                     (_pct(r.paper.perf_change_rate) if r.paper else "-") if i == 0 else "",
                     str(r.runs) if i == 0 else "",
                     r.note if i == 0 else "",

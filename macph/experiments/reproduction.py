@@ -130,10 +130,11 @@ def _paper_value(scenario: str, preset: str, kind: str) -> list[float | None]:
         if kind == "converged":  # stages 2 onwards (stage 1 has no change to recover from)
             return [s.converged_episode for s in row.stages[1:]] if row else [None] * 2
         return [s.std if kind == "std" else s.mean for s in row.stages] if row else [None] * 3
-    row = paper.standard_table(scenario).row(preset)
-    if row is None:
+    standard = paper.standard_table(scenario)
+    srow = standard.row(preset) if standard else None
+    if srow is None:
         return [None]
-    return [{"mean": row.mean, "std": row.std, "converged": row.converged_episode}[kind]]
+    return [{"mean": srow.mean, "std": srow.std, "converged": srow.converged_episode}[kind]]
 
 
 def _run_dir(root: Path, scenario: str, job: str) -> Path:

@@ -67,7 +67,7 @@ def scaled_overrides(job: Job, protocol: Protocol, scale: float, runs: int, seed
         over[key] = [v for v in values for _ in range(runs)]
     over["checkpoint_every"] = max(eval_every, min(1000, episodes // 10 or 1))
     if job.change_points:
-        cps = []
+        cps: list[int] = []
         for c in job.change_points:
             v = max(1, round(c * scale))
             cps.append(max(v, cps[-1] + 1) if cps else v)
@@ -213,7 +213,7 @@ def run_jobs(
         if not ray.is_initialized():
             ray.init(address=ray_address, log_to_driver=False)
         remote = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(run_job)
-        return ray.get([remote.remote(s, 1) for s in specs])
+        return ray.get([remote.remote(s, 1) for s in specs])  # type: ignore[call-arg]
     if jobs <= 1:
         results = []
         for s in specs:  # a job stopped by Ctrl-C or SIGTERM stops the others too
