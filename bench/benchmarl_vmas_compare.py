@@ -12,6 +12,13 @@ time per 100k frames::
     /tmp/benchmarl/bin/python bench/benchmarl_vmas_compare.py benchmarl --runs 5 --frames 3000000 --out /tmp/bm.json
     python bench/benchmarl_vmas_compare.py compare /tmp/macph.json /tmp/bm.json
 
+Both sides can be spread over sittings. BenchMARL's side writes ``--out`` after every seed and, run again with
+the same ``--out`` and ``--frames``, trains only the seeds it lacks (``--seeds 2,3`` picks some); commit the
+JSON between sittings. macph's side trains its runs as one lockstep batch in ``--work`` (a folder that is kept);
+run again with the same ``--work``, it resumes that training from its last checkpoint (within a sitting: the
+checkpoints hold no replay buffers unless ``--save-buffers``, so a resume is inexact and is recorded as such in
+the JSON, whose wall clock then covers the last sitting only).
+
 macph's side is ``macph train --env vmas:simple_spread`` with BenchMARL's MADDPG defaults
 (``conf/experiment/base_experiment.yaml``, ``conf/algorithm/maddpg.yaml``, ``MlpConfig``) wherever macph has the
 setting (:data:`MACPH_MATCHED`). What remains different (list it with the numbers):
@@ -75,30 +82,95 @@ MACPH_MATCHED = {
 """macph's settings that are BenchMARL's defaults."""
 
 
-def macph_side(runs: int, frames: int, out: Path, workdir: Path) -> dict:
+def macph_side(runs: int, frames: int, workdir: Path, save_buffers: bool = False) -> dict:
     episodes = frames // (TASK["max_steps"] * ENVS)  # per run: one episode of macph = ENVS parallel episodes
     sets = {**MACPH_MATCHED, "learner.action_noise.decay_steps": max(1, frames // 3 // ENVS), "eval_every": 1}
-    cmd = [sys.executable, "-m", "macph.cli", "train", "--preset", "maddpg", "--env", f"vmas:{TASK['scenario']}"]
-    cmd += ["--runs", str(runs), "--episodes", str(episodes), "--seed", "0", "--out", str(workdir / "macph")]
-    for k, v in sets.items():
-        cmd += ["--set", f"{k}={v}"]
+    run_dir = workdir / "macph"
+    resumed = (run_dir / "checkpoint.pt").is_file()
+    cmd = [sys.executable, "-m", "macph.cli", "train"]
+    if resumed:  # an earlier sitting's training: continue it (the same settings are in its config.yaml)
+        cmd += ["--resume", str(run_dir)]
+    else:
+        cmd += ["--preset", "maddpg", "--env", f"vmas:{TASK['scenario']}", "--runs", str(runs)]
+        cmd += ["--episodes", str(episodes), "--seed", "0", "--out", str(run_dir)]
+        for k, v in sets.items():
+            cmd += ["--set", f"{k}={v}"]
+        if save_buffers:
+            cmd += ["--set", "save_buffers=true"]
     print(" ".join(cmd), flush=True)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True)
     wall = time.perf_counter() - t0
-    returns = np.load(workdir / "macph" / "returns.npy")  # [runs, episodes]: each the mean of ENVS episodes
+    returns = np.load(run_dir / "returns.npy")  # [runs, episodes]: each the mean of ENVS episodes
+    meta = json.loads((run_dir / "meta.json").read_text())
     per_frame = TASK["max_steps"] * ENVS
     return {
         "side": "macph",
+        "frames_per_run": frames,
         "frames": [(k + 1) * per_frame for k in range(returns.shape[1])],
         "returns": returns.tolist(),
         "wall_s": wall,
         "frames_total": frames * runs,
+        "resumed": resumed,
+        "inexact_resumes": meta.get("inexact_resumes", []),
         "command": cmd,
     }
 
 
-def benchmarl_side(runs: int, frames: int, threads: int) -> dict:  # pragma: no cover - needs BenchMARL
+def _write_json(path: Path, data: dict) -> None:
+    """``path`` replaced whole or not at all (a sitting may end at any moment)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
+
+
+def _load_benchmarl(path: Path, frames: int) -> dict:
+    """The seeds an earlier sitting finished into ``path`` (none if it does not exist); refused when they ran
+    another number of frames."""
+    if not path.is_file():
+        return {"side": "benchmarl", "frames_per_run": frames, "runs": {}}
+    data = json.loads(path.read_text())
+    if data.get("side") != "benchmarl" or "runs" not in data:
+        raise SystemExit(f"error: {path} is not this script's BenchMARL record; use another --out")
+    if data.get("frames_per_run") != frames:
+        raise SystemExit(
+            f"error: {path} holds seeds trained for {data.get('frames_per_run')} frames, not --frames {frames}"
+        )
+    return data
+
+
+_RETURNS: type | None = None
+
+
+def _returns_callback(base: type) -> type:
+    """BenchMARL's callback that records, per collected batch, the frames so far and the mean return of the
+    episodes that ended in it. A module-level class (BenchMARL pickles its callbacks), made on first use so
+    that this script imports without BenchMARL."""
+    global _RETURNS
+    if _RETURNS is None:
+
+        class Returns(base):  # type: ignore[misc, valid-type]
+            def __init__(self) -> None:
+                super().__init__()
+                self.curve: list[tuple[int, float]] = []
+                self.seen = 0
+
+            def on_batch_collected(self, batch):
+                self.seen += batch.numel()
+                done = batch.get(("next", "done")).squeeze(-1)  # [envs, steps]: VMAS's done is per world
+                ret = batch.get(("next", "agents", "episode_reward")).mean(dim=-2).squeeze(-1)  # mean over agents
+                if bool(done.any()):
+                    self.curve.append((self.seen, float(ret[done].mean())))
+
+        Returns.__qualname__ = "Returns"
+        globals()["Returns"] = Returns
+        _RETURNS = Returns
+    return _RETURNS
+
+
+def benchmarl_side(  # pragma: no cover - needs BenchMARL
+    seeds: list[int], frames: int, threads: int, out: Path
+) -> dict:
     import torch
     from benchmarl.algorithms import MaddpgConfig
     from benchmarl.environments import VmasTask
@@ -107,21 +179,12 @@ def benchmarl_side(runs: int, frames: int, threads: int) -> dict:  # pragma: no 
     from benchmarl.models.mlp import MlpConfig
 
     torch.set_num_threads(threads)
-    per_run, walls = [], []
-    for seed in range(runs):
-        curve: list[tuple[int, float]] = []
-        seen = [0]
-
-        class Returns(Callback):
-            """Per collected batch: the frames so far and the mean return of the episodes that ended in it."""
-
-            def on_batch_collected(self, batch):
-                seen[0] += batch.numel()
-                done = batch.get(("next", "done")).squeeze(-1)  # [envs, steps]: VMAS's done is per world
-                ret = batch.get(("next", "agents", "episode_reward")).mean(dim=-2).squeeze(-1)  # mean over agents
-                if bool(done.any()):
-                    curve.append((seen[0], float(ret[done].mean())))
-
+    data = _load_benchmarl(out, frames)
+    for seed in seeds:
+        if str(seed) in data["runs"]:
+            print(f"seed {seed}: in {out} already", flush=True)
+            continue
+        returns = _returns_callback(Callback)()
         cfg = ExperimentConfig.get_from_yaml()
         cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
         cfg.max_n_frames = frames
@@ -140,18 +203,26 @@ def benchmarl_side(runs: int, frames: int, threads: int) -> dict:  # pragma: no 
             critic_model_config=MlpConfig.get_from_yaml(),
             seed=seed,
             config=cfg,
-            callbacks=[Returns()],
+            callbacks=[returns],
         ).run()
-        walls.append(time.perf_counter() - t0)
-        per_run.append(curve)
-    n = min(len(c) for c in per_run)
-    return {
-        "side": "benchmarl",
-        "frames": [f for f, _ in per_run[0][:n]],
-        "returns": [[r for _, r in c[:n]] for c in per_run],
-        "wall_s": sum(walls),
-        "frames_total": frames * runs,
-    }
+        data["runs"][str(seed)] = {
+            "frames": [f for f, _ in returns.curve],
+            "returns": [r for _, r in returns.curve],
+            "wall_s": time.perf_counter() - t0,
+        }
+        _write_json(out, data)  # after every seed: the next sitting trains only what is missing
+        print(f"seed {seed}: done, wrote {out}", flush=True)
+    return data
+
+
+def _curves(side: dict) -> tuple[np.ndarray, float, int]:
+    """A side's returns ``[runs, points]`` (BenchMARL's seeds cut to the shortest), wall seconds, frames."""
+    if "runs" not in side:  # macph: one lockstep batch
+        return np.asarray(side["returns"], dtype=np.float64), side["wall_s"], side["frames_total"]
+    runs = [side["runs"][k] for k in sorted(side["runs"], key=int)]
+    n = min(len(r["returns"]) for r in runs)
+    returns = np.asarray([r["returns"][:n] for r in runs], dtype=np.float64)
+    return returns, sum(r["wall_s"] for r in runs), side["frames_per_run"] * len(runs)
 
 
 def compare(a_path: Path, b_path: Path, fraction: float) -> None:
@@ -160,14 +231,17 @@ def compare(a_path: Path, b_path: Path, fraction: float) -> None:
     a, b = json.loads(a_path.read_text()), json.loads(b_path.read_text())
     finals = []
     for side in (a, b):
-        r = np.asarray(side["returns"], dtype=np.float64)
+        r, wall, frames_total = _curves(side)
         k = max(1, int(round(r.shape[1] * fraction)))
         finals.append(r[:, -k:].mean(axis=1))
-        per100k = side["wall_s"] / side["frames_total"] * 1e5
+        per100k = wall / frames_total * 1e5
         print(
             f"{side['side']}: final-window mean {finals[-1].mean():.2f} (runs {np.round(finals[-1], 2)}), "
             f"{per100k:.1f} s per 100k frames"
         )
+    if min(len(f) for f in finals) < 2:
+        print(f"{a['side']} - {b['side']}: needs at least 2 runs per side for a CI (train the missing seeds)")
+        return
     print(f"{a['side']} - {b['side']}:", ci_compare(finals[0], finals[1]))
 
 
@@ -180,6 +254,11 @@ def main() -> None:
         p.add_argument("--frames", type=int, default=3_000_000, help="frames per run (BenchMARL's max_n_frames)")
         p.add_argument("--threads", type=int, default=1)
         p.add_argument("--out", required=True)
+        if name == "macph":
+            p.add_argument("--work", help="the training's folder, kept for a resume (default: a new temporary one)")
+            p.add_argument("--save-buffers", action="store_true", help="checkpoints with replay buffers: exact resume")
+        else:
+            p.add_argument("--seeds", help="comma-separated seeds to train (default 0..runs-1); finished ones skipped")
     c = sub.add_parser("compare")
     c.add_argument("a")
     c.add_argument("b")
@@ -190,11 +269,12 @@ def main() -> None:
         return
     if args.cmd == "macph":
         os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
-        work = Path(tempfile.mkdtemp(prefix="macph-vs-benchmarl-"))
-        got = macph_side(args.runs, args.frames, Path(args.out), work)
+        work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="macph-vs-benchmarl-"))
+        work.mkdir(parents=True, exist_ok=True)
+        _write_json(Path(args.out), macph_side(args.runs, args.frames, work, args.save_buffers))
     else:
-        got = benchmarl_side(args.runs, args.frames, args.threads)
-    Path(args.out).write_text(json.dumps(got))
+        seeds = [int(x) for x in args.seeds.split(",")] if args.seeds else list(range(args.runs))
+        benchmarl_side(seeds, args.frames, args.threads, Path(args.out))
     print(f"wrote {args.out}")
 
 
