@@ -318,7 +318,7 @@ def _best_mechanism(cells: dict[tuple[str, str], list[Cell]]) -> list[str]:
     for name, d in diffs.items():
         mean = f"mean {np.mean(d):+.2f}" if d else "none yet"
         lines.append(
-            f"- {BASELINE} + {name}: {len(d)} of {len(cells)} cells, {mean} ({', '.join(f'{x:+.2f}' for x in d)})"
+            f"- {paper.paper_name(BASELINE)} + {name}: {len(d)} of {len(cells)} cells, {mean} ({', '.join(f'{x:+.2f}' for x in d)})"
         )
     if pick is None:
         missing = sum(len(cells) - len(d) for d in diffs.values())
