@@ -6,9 +6,11 @@ process pool (``jobs > 1``); on a cluster the same job function is dispatched as
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,6 +279,25 @@ def _check_protocol_folder(proto_dir: Path, name: str, specs: Sequence[JobSpec],
         check_job_folder(spec)
 
 
+LOCK = ".lock"
+"""The file in ``<out>/<protocol>/`` that :func:`protocol_lock` locks (git-ignored)."""
+
+
+@contextlib.contextmanager
+def protocol_lock(proto_dir: Path) -> Iterator[None]:
+    """Hold ``<out>/<protocol>/.lock`` exclusively (``flock``): two ``reproduce --only`` calls of one protocol
+    (two lanes of one study) then check and write its ``protocol.json`` and ``report/`` one after the other.
+    Without it, two jobs that finished together wrote the report at once, and the second call's manifest
+    recorded hashes of the first's files, so the next call refused the folder as foreign. Trainings run
+    outside the lock. The folder must exist."""
+    fd = open(proto_dir / LOCK, "a+b")  # noqa: SIM115 - held for the block
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        fd.close()  # releases the lock
+
+
 def _protocol_name(path: Path) -> str | None:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -312,8 +333,6 @@ def reproduce(
     configurations that matter most can be trained first; the report then covers the jobs that are
     done, and a later call without ``only`` skips them.
     """
-    from macph.training.checkpoint import atomic_write_bytes
-
     out = check_out_text("--out", out) or Path(out)
     if out.exists() and not out.is_dir():
         raise RunDirError(f"--out {out} is a file, not a folder")
@@ -341,47 +360,66 @@ def reproduce(
             specs = [s for j, s in zip(protocol.jobs, specs) if j.preset in wanted or j.name in wanted]
             if not specs:
                 continue
-        _check_protocol_folder(out / name, name, specs, overwrite)
+        with protocol_lock(out / name) if (out / name).is_dir() else contextlib.nullcontext():
+            _check_protocol_folder(out / name, name, specs, overwrite)
         chosen[name] = specs
     files: list[Path] = []
     for name, specs in chosen.items():
         protocol = PROTOCOLS[name]
         results = run_jobs(specs, jobs=jobs, use_ray=use_ray, ray_address=ray_address)
         proto_dir = out / name
-        # the report covers every finished job of the protocol, also those an earlier --only call trained
-        every = job_specs(protocol, out, scale, runs, False, seed=seed)
-        done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
-        status = dict(results)
-        record = {
-            "name": name,
-            "title": protocol.title,
-            "window": protocol.window,
-            "scale": scale,
-            "runs": runs,
-            "seed": seed,
-            "jobs": [
-                {"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))} for s in every
-            ],
-        }
-        record_path = proto_dir / "protocol.json"
-        if overwrite and record_path.exists() and _protocol_name(record_path) != name:
-            print(f"note: moved the previous {record_path} to {move_aside(record_path)}", file=sys.stderr)
-        atomic_write_bytes(record_path, json.dumps(record, indent=2).encode())
-        stopped = [st for _, st in results if st == INTERRUPTED]
-        if stopped:  # the job said so; the report waits for the rerun
-            from macph.training.state import last_stop_signal
-
-            raise ReproduceInterrupted(last_stop_signal() or 2)
-        files += write_report_folder(
-            [Path(s.run_dir) for s in every if s.run_dir in done],
-            proto_dir / "report",
-            overwrite=overwrite,
-            log=lambda msg: print(msg, file=sys.stderr),
-            window=protocol.window,
-            title=protocol.title,
-            target=name,
-        )
+        proto_dir.mkdir(parents=True, exist_ok=True)
+        with protocol_lock(proto_dir):
+            files += _write_protocol_outputs(protocol, proto_dir, results, out, scale, runs, seed, overwrite)
     return files
+
+
+def _write_protocol_outputs(
+    protocol: Protocol,
+    proto_dir: Path,
+    results: list[tuple[str, str]],
+    out: Path,
+    scale: float,
+    runs: int,
+    seed: int,
+    overwrite: bool,
+) -> list[Path]:
+    """After the trainings (under :func:`protocol_lock`): ``protocol.json`` and the report of every finished
+    job of the protocol."""
+    from macph.training.checkpoint import atomic_write_bytes
+
+    name = protocol.name
+    # the report covers every finished job of the protocol, also those an earlier --only call trained
+    every = job_specs(protocol, out, scale, runs, False, seed=seed)
+    done = {d for d, _ in results} | {s.run_dir for s in every if job_status(Path(s.run_dir)) == "done"}
+    status = dict(results)
+    record = {
+        "name": name,
+        "title": protocol.title,
+        "window": protocol.window,
+        "scale": scale,
+        "runs": runs,
+        "seed": seed,
+        "jobs": [{"run_dir": s.run_dir, "status": status.get(s.run_dir, job_status(Path(s.run_dir)))} for s in every],
+    }
+    record_path = proto_dir / "protocol.json"
+    if overwrite and record_path.exists() and _protocol_name(record_path) != name:
+        print(f"note: moved the previous {record_path} to {move_aside(record_path)}", file=sys.stderr)
+    atomic_write_bytes(record_path, json.dumps(record, indent=2).encode())
+    stopped = [st for _, st in results if st == INTERRUPTED]
+    if stopped:  # the job said so; the report waits for the rerun
+        from macph.training.state import last_stop_signal
+
+        raise ReproduceInterrupted(last_stop_signal() or 2)
+    return write_report_folder(
+        [Path(s.run_dir) for s in every if s.run_dir in done],
+        proto_dir / "report",
+        overwrite=overwrite,
+        log=lambda msg: print(msg, file=sys.stderr),
+        window=protocol.window,
+        title=protocol.title,
+        target=name,
+    )
 
 
 def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:

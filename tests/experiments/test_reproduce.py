@@ -76,3 +76,42 @@ def test_reproduce_only_trains_the_named_jobs_and_refuses_unknown_names(tmp_path
         for j in json.loads((tmp_path / "table5" / "protocol.json").read_text())["jobs"]
     }
     assert statuses["communication-ns-macph"] == "skipped" and statuses["communication-ns-matd3"] == "done"
+
+
+def _locked(proto_dir) -> bool:
+    """Whether another open file description holds ``<proto_dir>/.lock`` (flock is per open file)."""
+    import fcntl
+
+    with open(proto_dir / ".lock", "a+b") as fd:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+
+
+def test_protocol_lock_excludes_a_second_holder_and_is_released(tmp_path):
+    from macph.experiments.runner import protocol_lock
+
+    with protocol_lock(tmp_path):
+        assert _locked(tmp_path)
+    assert not _locked(tmp_path)
+
+
+def test_reproduce_writes_the_report_and_protocol_record_under_the_protocol_lock(tmp_path, monkeypatch):
+    # two lanes of one study finish together: each writes protocol.json and report/ only while holding the lock
+    from macph.experiments import runner as runner_mod
+
+    seen = []
+    real = runner_mod.write_report_folder
+
+    def spy(records, out, **kw):
+        seen.append(_locked(out.parent))
+        return real(records, out, **kw)
+
+    monkeypatch.setattr(runner_mod, "write_report_folder", spy)
+    args = ["reproduce", "table3", "--runs", "1", "--out", str(tmp_path), "--no-progress", "--only", "macph"]
+    res = runner.invoke(app, [*args, "--scale", "0.002"])
+    assert res.exit_code == 0, res.output
+    assert seen == [True] and not _locked(tmp_path / "table3")
