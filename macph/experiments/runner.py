@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -279,23 +280,19 @@ def _check_protocol_folder(proto_dir: Path, name: str, specs: Sequence[JobSpec],
         check_job_folder(spec)
 
 
-LOCK = ".lock"
-"""The file in ``<out>/<protocol>/`` that :func:`protocol_lock` locks (git-ignored)."""
-
-
 @contextlib.contextmanager
 def protocol_lock(proto_dir: Path) -> Iterator[None]:
-    """Hold ``<out>/<protocol>/.lock`` exclusively (``flock``): two ``reproduce --only`` calls of one protocol
-    (two lanes of one study) then check and write its ``protocol.json`` and ``report/`` one after the other.
-    Without it, two jobs that finished together wrote the report at once, and the second call's manifest
-    recorded hashes of the first's files, so the next call refused the folder as foreign. Trainings run
-    outside the lock. The folder must exist."""
-    fd = open(proto_dir / LOCK, "a+b")  # noqa: SIM115 - held for the block
+    """Hold ``<out>/<protocol>/`` (the folder itself, ``flock``: nothing is written) exclusively: two
+    ``reproduce --only`` calls of one protocol (two lanes of one study) then check and write its
+    ``protocol.json`` and ``report/`` one after the other. Without it, two jobs that finished together wrote
+    the report at once, and the second call's manifest recorded hashes of the first's files, so the next call
+    refused the folder as foreign. Trainings run outside the lock. The folder must exist."""
+    fd = os.open(proto_dir, os.O_RDONLY | os.O_DIRECTORY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
-        fd.close()  # releases the lock
+        os.close(fd)  # releases the lock
 
 
 def _protocol_name(path: Path) -> str | None:

@@ -79,16 +79,18 @@ def test_reproduce_only_trains_the_named_jobs_and_refuses_unknown_names(tmp_path
 
 
 def _locked(proto_dir) -> bool:
-    """Whether another open file description holds ``<proto_dir>/.lock`` (flock is per open file)."""
+    """Whether another open file description holds the folder's flock (flock is per open file)."""
     import fcntl
+    import os
 
-    with open(proto_dir / ".lock", "a+b") as fd:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
+    fd = os.open(proto_dir, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def test_protocol_lock_excludes_a_second_holder_and_is_released(tmp_path):
