@@ -166,10 +166,11 @@ MECHANISMS: dict[str, dict] = {
 }
 """The adaptation mechanisms of docs/readings.md (M1-M5) at their published defaults: name -> switches. The study
 trains MADDPG with each (job label ``maddpg-<name>``)."""
-BEST_MECHANISM: str | None = None
+BEST_MECHANISM: str | None = "ere"
 """The pre-registered "best mechanism on MACPH" (docs/readings.md, "The adaptation study"): a name of
 :data:`MECHANISMS`, set by hand from ``macph adaptation``'s "pre-registered next step" once every mechanism had
-run in every cell; None before. When set, each suite protocol also trains MACPH with it (job label
+run in every cell (2026-12-18: ``ere``, mean +0.08 against reset -0.11, shrink-and-perturb -0.12, ReDo -0.02,
+LayerNorm + weight decay -0.16); None before. When set, each suite protocol also trains MACPH with it (job label
 ``macph-<name>``, overrides :func:`macph_with`)."""
 
 
