@@ -139,15 +139,11 @@ def _load_benchmarl(path: Path, frames: int) -> dict:
     return data
 
 
-_RETURNS: type | None = None
-
-
 def _returns_callback(base: type) -> type:
     """BenchMARL's callback that records, per collected batch, the frames so far and the mean return of the
     episodes that ended in it. A module-level class (BenchMARL pickles its callbacks), made on first use so
     that this script imports without BenchMARL."""
-    global _RETURNS
-    if _RETURNS is None:
+    if "Returns" not in globals():
 
         class Returns(base):  # type: ignore[misc, valid-type]
             def __init__(self) -> None:
@@ -163,9 +159,8 @@ def _returns_callback(base: type) -> type:
                     self.curve.append((self.seen, float(ret[done].mean())))
 
         Returns.__qualname__ = "Returns"
-        globals()["Returns"] = Returns
-        _RETURNS = Returns
-    return _RETURNS
+        globals()["Returns"] = Returns  # where pickle looks it up
+    return globals()["Returns"]
 
 
 def benchmarl_side(  # pragma: no cover - needs BenchMARL

@@ -135,8 +135,11 @@ def _metrics_table(cells: list[Cell]) -> list[str]:
     return lines
 
 
-def _against(cells: list[Cell], metric: str = "auc") -> list[tuple[Cell, Comparison | None]]:
-    base = next((c for c in cells if c.label == BASELINE), None)
+def _against(
+    cells: list[Cell], metric: str = "auc", base_label: str = BASELINE
+) -> list[tuple[Cell, Comparison | None]]:
+    """Every other method of a cell against ``base_label``'s (None where either has not run)."""
+    base = next((c for c in cells if c.label == base_label), None)
     out: list[tuple[Cell, Comparison | None]] = []
     for c in cells:
         if c is base or base is None:
@@ -294,16 +297,15 @@ def _on_macph(cells: dict[tuple[str, str], list[Cell]]) -> list[str]:
         name = paper.paper_name("macph") + " + " + label.partition("-")[2]
         lines += ["", f"**Does the best mechanism add to MACPH ({name} against MACPH)?**", ""]
         for (scenario, kind), cs in cells.items():
-            c = next((c for c in cs if c.label == label), None)
+            got = [(c, cmp) for c, cmp in _against(cs, base_label="macph") if c.label == label]
             m = next((c for c in cs if c.label == "macph"), None)
-            a, b = (None if c is None else c.auc()), (None if m is None else m.auc())
-            if a is None or b is None:
+            c, cmp = got[0] if got else (None, None)
+            if c is None or cmp is None or m is None:
                 lines.append(f"- {scenario} `{kind}`: not run yet" + ("" if c is None else f": `{c.command}`"))
                 continue
-            cmp = compare(a, b)
             lines.append(
                 f"- {scenario} `{kind}`: AUC {_vci(cmp.difference)} (p {cmp.p_value:.2g}): {_verdict_word(cmp)}; "
-                f"`macph compare {c.path} {m.path}`"  # type: ignore[union-attr]
+                f"`macph compare {c.path} {m.path}`"
             )
     return lines
 
