@@ -14,7 +14,10 @@ time per 100k frames::
 
 Both sides can be spread over sittings. BenchMARL's side writes ``--out`` after every seed and, run again with
 the same ``--out`` and ``--frames``, trains only the seeds it lacks (``--seeds 2,3`` picks some); commit the
-JSON between sittings. macph's side trains its runs as one lockstep batch in ``--work`` (a folder that is kept);
+JSON between sittings. Two lanes may train different seeds into the same ``--out`` at once (``--seeds``): each
+merges its seed into the file under a lock when it finishes.
+
+macph's side trains its runs as one lockstep batch in ``--work`` (a folder that is kept);
 run again with the same ``--work``, it resumes that training from its last checkpoint (within a sitting: the
 checkpoints hold no replay buffers unless ``--save-buffers``, so a resume is inexact and is recorded as such in
 the JSON, whose wall clock then covers the last sitting only).
@@ -37,12 +40,15 @@ setting (:data:`MACPH_MATCHED`). What remains different (list it with the number
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +130,17 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """An exclusive lock beside ``path`` (``<path>.lock``), held while a seed is merged into it."""
+    with open(path.with_name(path.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _load_benchmarl(path: Path, frames: int) -> dict:
     """The seeds an earlier sitting finished into ``path`` (none if it does not exist); refused when they ran
     another number of frames."""
@@ -200,12 +217,15 @@ def benchmarl_side(  # pragma: no cover - needs BenchMARL
             config=cfg,
             callbacks=[returns],
         ).run()
-        data["runs"][str(seed)] = {
+        run = {
             "frames": [f for f, _ in returns.curve],
             "returns": [r for _, r in returns.curve],
             "wall_s": time.perf_counter() - t0,
         }
-        _write_json(out, data)  # after every seed: the next sitting trains only what is missing
+        with _locked(out):  # two lanes may train other seeds into the same --out: merge, never clobber
+            data = _load_benchmarl(out, frames)
+            data["runs"][str(seed)] = run
+            _write_json(out, data)  # after every seed: the next sitting trains only what is missing
         print(f"seed {seed}: done, wrote {out}", flush=True)
     return data
 
