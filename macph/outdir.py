@@ -23,6 +23,7 @@ them. A folder that holds only a lock and the temporary files of killed writers 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import fnmatch
 import hashlib
 import json
@@ -239,33 +240,61 @@ def output_folder(
 ) -> Iterator[list[Path]]:
     """Write into the output folder ``out``: :func:`claim_output_folder`, then the block appends the files it
     wrote to the yielded list, which go into the folder's :data:`MANIFEST` with their sha256 when it ends.
-    While it runs the manifest is marked incomplete; a block that fails in a folder it created before
-    writing anything leaves nothing behind."""
+    While it runs the manifest is marked incomplete and the folder is held exclusively (:func:`_lock_folder`:
+    a second command writing the same folder waits, then checks again); a block that fails in a folder it
+    created before writing anything leaves nothing behind."""
     out = Path(out)
-    claim_output_folder(out, flag, patterns, overwrite, log=log, run_dirs=run_dirs)
+    claim_output_folder(out, flag, patterns, overwrite, log=log, run_dirs=run_dirs)  # refuse before any work
     written: list[Path] = []
     if run_dirs and (out / CONFIG).is_file():  # a run directory: its GIFs need no manifest
         yield written
         return
     existed = out.exists()
-    files = (_manifest(out) or ({}, False))[0]
+    fd = _lock_folder(out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RunDirError(f"cannot create the output folder {out}: {exc.strerror or exc}") from None
-    try:
-        _write_manifest(out, files, incomplete=True)
-        yield written
-    except BaseException:
-        if not existed and not listing(out, ignore=(MANIFEST,)):
-            with contextlib.suppress(OSError):
-                (out / MANIFEST).unlink(missing_ok=True)
-                out.rmdir()
-        raise
-    for f in written:
-        if f.parent.resolve() == out.resolve() and f.is_file():
-            files[f.name] = _sha256(f)
-    _write_manifest(out, files, incomplete=False)
+        # again under the lock: another command may have written here since the first check (it left a
+        # complete manifest, so this passes; a folder that became foreign meanwhile is refused, not moved)
+        claim_output_folder(out, flag, patterns, overwrite=False, run_dirs=run_dirs)
+        files = (_manifest(out) or ({}, False))[0]
+        try:
+            _write_manifest(out, files, incomplete=True)
+            yield written
+        except BaseException:
+            if not existed and not listing(out, ignore=(MANIFEST,)):
+                with contextlib.suppress(OSError):
+                    (out / MANIFEST).unlink(missing_ok=True)
+                    out.rmdir()
+            raise
+        for f in written:
+            if f.parent.resolve() == out.resolve() and f.is_file():
+                files[f.name] = _sha256(f)
+        _write_manifest(out, files, incomplete=False)
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _lock_folder(out: Path) -> int:
+    """Create ``out`` if needed and hold it exclusively (``flock`` on the folder itself: nothing is written
+    there), so that two commands writing the same output folder write and record their files one after the
+    other. Without it both read the manifest, both wrote, and the one that finished last recorded hashes of
+    files the other had replaced since, so every later call refused the folder as foreign. Returns the open
+    descriptor that holds the lock. A folder removed or renamed while this waited (a failed first writer
+    removes the folder it created) is created again and locked anew."""
+    while True:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+        except OSError as exc:
+            raise RunDirError(f"cannot create the output folder {out}: {exc.strerror or exc}") from None
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        held = os.fstat(fd)
+        try:
+            now = os.stat(out)
+        except OSError:
+            now = None
+        if now is not None and (now.st_ino, now.st_dev) == (held.st_ino, held.st_dev):
+            return fd
+        os.close(fd)  # the folder this waited on is gone: lock the one at ``out`` now
 
 
 def claim_output_file(

@@ -284,9 +284,9 @@ def _check_protocol_folder(proto_dir: Path, name: str, specs: Sequence[JobSpec],
 def protocol_lock(proto_dir: Path) -> Iterator[None]:
     """Hold ``<out>/<protocol>/`` (the folder itself, ``flock``: nothing is written) exclusively: two
     ``reproduce --only`` calls of one protocol (two lanes of one study) then check and write its
-    ``protocol.json`` and ``report/`` one after the other. Without it, two jobs that finished together wrote
-    the report at once, and the second call's manifest recorded hashes of the first's files, so the next call
-    refused the folder as foreign. Trainings run outside the lock. The folder must exist."""
+    ``protocol.json`` and ``report/`` one after the other, each over one consistent set of finished jobs
+    (``report/`` alone is also held by :func:`macph.outdir.output_folder` while it is written). Trainings run
+    outside the lock. The folder must exist."""
     fd = os.open(proto_dir, os.O_RDONLY | os.O_DIRECTORY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)

@@ -248,3 +248,71 @@ def test_reproduce_refuses_foreign_job_folders_before_any_training(tmp_path):
         runner.invoke(app, ["reproduce", "table4", "--scale", "0.001", "--out", str(tmp_path / "results")]),
         "protocol.json",
     )
+
+
+def test_two_writers_of_one_output_folder_write_one_after_the_other(tmp_path):
+    """The second writer waits for the first to finish and record its files, then checks the folder again and
+    writes: the manifest afterwards matches every file, so a third call may write there (before the lock the
+    second writer's manifest recorded hashes of files the first had replaced, and the folder was refused)."""
+    import threading
+    import time
+
+    from macph.outdir import REPORT_NAMES, claim_output_folder, output_folder
+
+    out = tmp_path / "report"
+    first_inside = threading.Event()
+    order: list[str] = []
+
+    def first() -> None:
+        with output_folder(out, "--out", REPORT_NAMES, overwrite=False) as written:
+            first_inside.set()
+            time.sleep(0.3)  # the second writer is waiting on the lock meanwhile
+            (out / "report.md").write_text("first\n")
+            written.append(out / "report.md")
+            order.append("first done")
+
+    t = threading.Thread(target=first)
+    t.start()
+    assert first_inside.wait(5)
+    with output_folder(out, "--out", REPORT_NAMES, overwrite=False) as written:
+        order.append("second inside")
+        assert (out / "report.md").read_text() == "first\n"  # the first had finished before this got in
+        (out / "report.md").write_text("second\n")
+        written.append(out / "report.md")
+    t.join()
+    assert order == ["first done", "second inside"]
+    claim_output_folder(out, "--out", REPORT_NAMES, overwrite=False)  # not refused: the manifest matches
+    import hashlib
+    import json
+
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["incomplete"] is False
+    assert manifest["files"] == {"report.md": hashlib.sha256(b"second\n").hexdigest()}
+
+
+def test_a_writer_waiting_on_a_folder_that_the_first_removed_writes_a_new_one(tmp_path):
+    """A first writer that fails in a folder it created removes it; the waiting writer then creates the folder
+    again and writes there (it does not write into the removed folder's ghost)."""
+    import threading
+    import time
+
+    from macph.outdir import REPORT_NAMES, output_folder
+
+    out = tmp_path / "report"
+    first_inside = threading.Event()
+
+    def first() -> None:
+        with pytest.raises(RuntimeError), output_folder(out, "--out", REPORT_NAMES, overwrite=False):
+            first_inside.set()
+            time.sleep(0.3)
+            raise RuntimeError("the report failed")
+
+    t = threading.Thread(target=first)
+    t.start()
+    assert first_inside.wait(5)
+    with output_folder(out, "--out", REPORT_NAMES, overwrite=False) as written:
+        (out / "report.md").write_text("second\n")
+        written.append(out / "report.md")
+    t.join()
+    assert (out / "report.md").read_text() == "second\n"
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "report.md"]
