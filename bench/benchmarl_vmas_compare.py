@@ -240,24 +240,87 @@ def _curves(side: dict) -> tuple[np.ndarray, float, int]:
     return returns, sum(r["wall_s"] for r in runs), side["frames_per_run"] * len(runs)
 
 
-def compare(a_path: Path, b_path: Path, fraction: float) -> None:
+def _frames(side: dict, points: int) -> np.ndarray:
+    """The frames (per run) at which a side's curve points were recorded (BenchMARL: its first seed's)."""
+    if "runs" not in side:
+        return np.asarray(side["frames"][:points], dtype=np.float64)
+    first = side["runs"][min(side["runs"], key=int)]
+    return np.asarray(first["frames"][:points], dtype=np.float64)
+
+
+def random_reference(episodes: int = 500, seed: int = 123) -> tuple[float, float]:
+    """Mean and standard deviation over episodes of the return (mean over agents of the summed rewards) of
+    actions drawn uniformly from VMAS's ``Box(-1, 1, (2,))`` on the task, through macph's ``vmas:`` env."""
+    from macph.envs.external import make_external
+
+    steps = TASK["max_steps"]
+    kwargs = {"max_steps": steps, "n_agents": TASK["n_agents"]}
+    vec = make_external(f"vmas:{TASK['scenario']}", episodes, seed, episode_length=steps, env_kwargs=kwargs)
+    lo, hi = np.array(vec.spec.act_low), np.array(vec.spec.act_high)
+    rng = np.random.default_rng(seed)
+    vec.reset(0)
+    total = np.zeros(episodes)
+    for _ in range(steps):
+        act = (lo + (hi - lo) * rng.random((episodes, *lo.shape))).astype(np.float32)
+        total += vec.step(act)[1].mean(axis=1)
+    return float(total.mean()), float(total.std(ddof=1))
+
+
+def compare(a_path: Path, b_path: Path, fraction: float, plot: Path | None = None, random_episodes: int = 0) -> None:
     from macph.metrics.intervals import compare as ci_compare
+    from macph.metrics.intervals import interval
 
     a, b = json.loads(a_path.read_text()), json.loads(b_path.read_text())
-    finals = []
+    finals, per100k, curves = [], [], []
     for side in (a, b):
         r, wall, frames_total = _curves(side)
+        curves.append((side["side"], _frames(side, r.shape[1]), r))
         k = max(1, int(round(r.shape[1] * fraction)))
         finals.append(r[:, -k:].mean(axis=1))
-        per100k = wall / frames_total * 1e5
+        per100k.append(wall / frames_total * 1e5)
+        ci = interval(finals[-1]) if len(finals[-1]) >= 2 else None
         print(
-            f"{side['side']}: final-window mean {finals[-1].mean():.2f} (runs {np.round(finals[-1], 2)}), "
-            f"{per100k:.1f} s per 100k frames"
+            f"{side['side']}: final-window mean {finals[-1].mean():.2f}"
+            + (f" [{ci.low:.2f}, {ci.high:.2f}] (95 % CI)" if ci is not None else "")
+            + f" (runs {np.round(finals[-1], 2)}, last {k} of {r.shape[1]} points), {per100k[-1]:.1f} s per 100k frames"
         )
+    print(f"time per 100k frames, {b['side']} / {a['side']}: {per100k[1] / per100k[0]:.2f}x")
+    rand = random_reference(random_episodes) if random_episodes else None
+    if rand is not None:
+        print(f"uniform random actions: {rand[0]:.2f} +- {rand[1]:.2f} (mean, sd over {random_episodes} episodes)")
+    if plot is not None:
+        _plot(curves, plot, None if rand is None else rand[0])
+        print(f"wrote {plot}")
     if min(len(f) for f in finals) < 2:
         print(f"{a['side']} - {b['side']}: needs at least 2 runs per side for a CI (train the missing seeds)")
         return
-    print(f"{a['side']} - {b['side']}:", ci_compare(finals[0], finals[1]))
+    c = ci_compare(finals[0], finals[1])
+    print(
+        f"{a['side']} - {b['side']}: {c.difference} (95 % CI of the difference of means), Welch p = {c.p_value:.3g}; "
+        f'"{a["side"]} above {b["side"]}": {c.verdict}'
+    )
+
+
+def _plot(curves: list[tuple[str, np.ndarray, np.ndarray]], path: Path, random: float | None) -> None:
+    """Each side's mean curve over its runs, with the runs' range shaded, against frames per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, frames, r in curves:
+        (line,) = ax.plot(frames, r.mean(axis=0), label=f"{name} (mean of {r.shape[0]} runs)")
+        ax.fill_between(frames, r.min(axis=0), r.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
+    if random is not None:
+        ax.axhline(random, color="grey", ls="--", lw=1, label="uniform random actions")
+    ax.set_xlabel("frames per run")
+    ax.set_ylabel("episode return (mean over agents)")
+    ax.set_title(f"VMAS {TASK['scenario']}, MADDPG (shaded: min to max over runs)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main() -> None:
@@ -278,9 +341,11 @@ def main() -> None:
     c.add_argument("a")
     c.add_argument("b")
     c.add_argument("--fraction", type=float, default=1 / 3, help="final window: this last fraction of the curve")
+    c.add_argument("--plot", help="also write both sides' learning curves to this PNG")
+    c.add_argument("--random-episodes", type=int, default=0, help="also measure uniform random actions on the task")
     args = ap.parse_args()
     if args.cmd == "compare":
-        compare(Path(args.a), Path(args.b), args.fraction)
+        compare(Path(args.a), Path(args.b), args.fraction, Path(args.plot) if args.plot else None, args.random_episodes)
         return
     if args.cmd == "macph":
         os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
