@@ -32,9 +32,13 @@ setting (:data:`MACPH_MATCHED`). What remains different (list it with the number
   the target actor (MADDPG's).
 - exploration noise: BenchMARL σ 0.8 -> 0.01 over a third of the frames in env units; macph the same schedule
   in half-ranges of VMAS's ``Box(-1, 1)`` (equal here), counted in lockstep steps (frames / 10 worlds).
-- initialisation: TorchRL's ``nn.Linear`` default (Kaiming uniform) against macph's Glorot uniform, random targets.
+- initialisation: TorchRL's ``nn.Linear`` default (Kaiming uniform) against macph's Glorot uniform; BenchMARL's
+  targets start as copies of the online networks, macph's from their own random draws (the original MADDPG's).
 - runs: BenchMARL trains one experiment per seed, macph the 5 runs in lockstep as a batch.
-- evaluation: the final window is read from the training episodes on both sides (BenchMARL's collected batches).
+- evaluation: the final window is read from the training episodes on both sides: macph one point per 1,000 frames
+  (10 worlds' episodes), BenchMARL one per collected batch of 6,000 frames (the episodes that ended in it).
+
+Run on 2026-12-18 at 300k frames per run: docs/speed.md, "BenchMARL's MADDPG and macph's on the same VMAS task".
 """
 
 from __future__ import annotations

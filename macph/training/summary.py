@@ -56,7 +56,7 @@ def summary_text(
             k = final_window(pts.shape[1], m)  # the paper's M, or the last third of a shorter run
             per_run = pts[:, -k:].mean(axis=1)
             lines.append(
-                f"- final-window mean (last {k} of {pts.shape[1]} points of {every} episodes, Eq. 20): {np.nanmean(per_run):.2f} "
+                f"- final-window mean (last {k} of {pts.shape[1]} points of {_episodes(every)}, Eq. 20): {np.nanmean(per_run):.2f} "
                 f"(per run: " + ", ".join(f"{v:.2f}" for v in per_run) + ")"
             )
         for k, (a, b) in enumerate(stage_bounds(cps, done) if cfg.resolved_change_points and done else ()):
@@ -152,7 +152,7 @@ def team_lines(cfg: TrainConfig, agent_returns: np.ndarray | None, agents: list[
     where = f" of the stage from episode {start}" if start else ""
     lines = [
         "",
-        f"Per team (agents named `<team>_<i>`): final-window mean return (last {k} points of {every} episodes{where}; "
+        f"Per team (agents named `<team>_<i>`): final-window mean return (last {k} points of {_episodes(every)}{where}; "
         "mean over the team's agents), 95% CI over runs (rliable bootstrap).",
         "",
         "| Team | Agents | Final-window mean | 95% CI | Runs |",
@@ -183,3 +183,8 @@ def write_summary(
     path = Path(out) / SUMMARY
     atomic_write_bytes(path, summary_text(cfg, returns, timer, failed, agent_returns, agents).encode())
     return path
+
+
+def _episodes(n: int) -> str:
+    """``"1 episode"``, ``"10 episodes"``: what one evaluation point averages."""
+    return f"{n} episode" if n == 1 else f"{n} episodes"
