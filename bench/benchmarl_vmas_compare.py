@@ -255,19 +255,11 @@ def _frames(side: dict, points: int) -> np.ndarray:
 def random_reference(episodes: int = 500, seed: int = 123) -> tuple[float, float]:
     """Mean and standard deviation over episodes of the return (mean over agents of the summed rewards) of
     actions drawn uniformly from VMAS's ``Box(-1, 1, (2,))`` on the task, through macph's ``vmas:`` env."""
-    from macph.envs.external import make_external
+    from macph.envs.external import random_returns
 
-    steps = TASK["max_steps"]
-    kwargs = {"max_steps": steps, "n_agents": TASK["n_agents"]}
-    vec = make_external(f"vmas:{TASK['scenario']}", episodes, seed, episode_length=steps, env_kwargs=kwargs)
-    lo, hi = np.array(vec.spec.act_low), np.array(vec.spec.act_high)
-    rng = np.random.default_rng(seed)
-    vec.reset(0)
-    total = np.zeros(episodes)
-    for _ in range(steps):
-        act = (lo + (hi - lo) * rng.random((episodes, *lo.shape))).astype(np.float32)
-        total += vec.step(act)[1].mean(axis=1)
-    return float(total.mean()), float(total.std(ddof=1))
+    kwargs = {"max_steps": TASK["max_steps"], "n_agents": TASK["n_agents"]}
+    got = random_returns(f"vmas:{TASK['scenario']}", episodes, seed, TASK["max_steps"], kwargs)
+    return float(got.mean()), float(got.std(ddof=1))
 
 
 def compare(a_path: Path, b_path: Path, fraction: float, plot: Path | None = None, random_episodes: int = 0) -> None:

@@ -58,6 +58,7 @@ __all__ = [
     "load_env_factory",
     "make_external",
     "probe",
+    "random_returns",
     "seed_for",
     "spec_of",
 ]
@@ -374,6 +375,35 @@ def make_external(env: str | Callable[..., Any], num_worlds: int, seed: int, **k
     if is_vmas(env):
         return VmasVecEnv(env, num_worlds, seed, **kwargs)  # type: ignore[arg-type]
     return ExternalVecEnv(env, num_worlds, seed, **kwargs)
+
+
+def random_returns(
+    env: str | Callable[..., Any],
+    episodes: int = 200,
+    seed: int = 123,
+    episode_length: int | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> np.ndarray:
+    """The uniform random policy's returns on a third-party env, the baseline a learning curve is read against:
+    ``[episodes]`` float64, each the mean over agents of each agent's summed reward (what ``returns.npy``
+    records). Every agent acts uniformly at random at every step: a ``Box`` action uniform in its box, a
+    ``Discrete`` one uniform over its values (the arg-max of uniform slots). The episodes run as one batch of
+    ``episodes`` worlds (seeds as :func:`seed_for` of ``seed``); ``episode_length`` defaults to the env's limit."""
+    vec = make_external(env, episodes, seed, episode_length=episode_length, env_kwargs=dict(env_kwargs or {}))
+    spec = vec.spec
+    n, width = spec.n_agents, spec.act_heads[0]
+    lo = np.asarray(spec.act_low, dtype=np.float64)  # [N, A]: 0 on Discrete and padding slots
+    hi = np.asarray(spec.act_high, dtype=np.float64)
+    box = np.asarray([[k == "box"] * width for k in spec.act_spaces])  # [N, A]
+    own = np.ones((n, width), bool) if spec.act_mask is None else np.asarray(spec.act_mask)  # [N, A]
+    rng = np.random.default_rng(seed)
+    vec.reset(0)
+    total = np.zeros(episodes)
+    for _ in range(spec.episode_length):
+        u = rng.random((episodes, n, width))  # [W, N, A]
+        act = np.where(box, lo + (hi - lo) * u, u) * own
+        total += vec.step(act.astype(np.float32))[1].mean(axis=1)  # rewards [W, N]
+    return total
 
 
 # ---------------------------------------------------------------------------------------------- the env

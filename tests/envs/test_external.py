@@ -372,3 +372,14 @@ def test_mpe2_envs_map_onto_the_interface(module, kwargs, sizes) -> None:
         obs, rew, done = env.step(p / p.sum(-1, keepdims=True))
         total += rew
     assert done and np.isfinite(total).all() and not env.last_dones.any()
+
+
+def test_the_random_baseline_is_uniform_over_each_space() -> None:
+    """Tiny over 6 steps: a (Discrete(2), reward = its action, terminates after step 2) earns 2 * 0.5 = 1;
+    b (Discrete(4, start=1), reward 10 * action) 6 * 25 = 150; c (Box(-1, 1, (3,)), reward = their sum) 0; the
+    mean over agents 151 / 3 = 50.33. 4,000 episodes: b's episode sd is 10 * sqrt(1.25 * 6) / 3 = 9.1, so the
+    mean's sd is 0.14 and 1.0 is 7 of them."""
+    got = ext.random_returns(REF, episodes=4000, seed=0)
+    assert got.shape == (4000,)
+    assert got.mean() == pytest.approx(151 / 3, abs=1.0)
+    assert got.std() == pytest.approx(np.sqrt(100 * 1.25 * 6 + 2 * 0.25 + 6 * 3 / 3) / 3, rel=0.1)

@@ -15,10 +15,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from macph.envs.external import make_external
+from macph.envs.external import random_returns
 from macph.training import evaluate_run
 
 pytestmark = pytest.mark.slow
@@ -27,17 +26,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def random_return(env: str, env_kwargs: dict, steps: int, episodes: int = 200, seed: int = 123) -> float:
-    """Mean over episodes of the mean over agents of their summed rewards (what ``returns.npy`` records) for
-    actions drawn uniformly from each agent's box."""
-    vec = make_external(env, episodes, seed, episode_length=steps, env_kwargs=env_kwargs)
-    lo, hi = np.array(vec.spec.act_low), np.array(vec.spec.act_high)
-    rng = np.random.default_rng(seed)
-    vec.reset(0)
-    total = np.zeros(episodes)
-    for _ in range(steps):
-        act = (lo + (hi - lo) * rng.random((episodes, *lo.shape))).astype(np.float32)
-        total += vec.step(act)[1].mean(axis=1)
-    return float(total.mean())
+    """The mean return of actions drawn uniformly from each agent's box (:func:`random_returns`)."""
+    return float(random_returns(env, episodes, seed, episode_length=steps, env_kwargs=env_kwargs).mean())
 
 
 def train(out: Path, *args: str) -> None:
