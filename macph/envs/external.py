@@ -392,9 +392,10 @@ def random_returns(
     vec = make_external(env, episodes, seed, episode_length=episode_length, env_kwargs=dict(env_kwargs or {}))
     spec = vec.spec
     n, width = spec.n_agents, spec.act_heads[0]
-    lo = np.asarray(spec.act_low, dtype=np.float64)  # [N, A]: 0 on Discrete and padding slots
-    hi = np.asarray(spec.act_high, dtype=np.float64)
-    box = np.asarray([[k == "box"] * width for k in spec.act_spaces])  # [N, A]
+    zeros = np.zeros((n, width))
+    lo = zeros if spec.act_low is None else np.asarray(spec.act_low, dtype=np.float64)  # [N, A]: 0 unless a box
+    hi = zeros if spec.act_high is None else np.asarray(spec.act_high, dtype=np.float64)
+    box = np.asarray([[k == "box"] * width for k in spec.act_spaces or ("discrete",) * n])  # [N, A]
     own = np.ones((n, width), bool) if spec.act_mask is None else np.asarray(spec.act_mask)  # [N, A]
     rng = np.random.default_rng(seed)
     vec.reset(0)
