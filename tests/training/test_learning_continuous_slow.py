@@ -3,9 +3,10 @@ continuous-control PettingZoo env (mpe2 simple_spread with ``continuous_actions=
 VMAS scenario (``vmas:simple_spread``, ``Box(-1, 1, (2,))``) each learn clearly better than uniformly random actions:
 every run's greedy return beats the random policy's mean by more than 2.5 (mpe2) or 15 (VMAS).
 
-Measured once each with these commands on a busy 2-core machine (2026-12-18): mpe2 continuous, 2 runs x 1,500
-episodes, 80 s: greedy -20.1 (runs -20.0, -20.2) against random -25.2 +- 0.6; VMAS simple_spread, 2 runs x 400
-episodes x 8 worlds per run, 55 s: greedy -115.8 (runs -112.4, -119.3) against random -142.3 +- 3.1.
+Measured with these commands on a busy 2-core machine (2026-12-18, twice, the same greedy returns): mpe2
+continuous, 2 runs x 1,500 episodes, 80 s: greedy -20.1 (runs -20.0, -20.2) against random -26.2; VMAS
+simple_spread, 2 runs x 400 episodes x 8 worlds per run, 55 s: greedy -115.8 (runs -112.4, -119.3) against random
+-140.7 (random: the mean of 200 episodes, :func:`random_return`).
 """
 
 from __future__ import annotations
