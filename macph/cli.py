@@ -444,7 +444,9 @@ def reproduce(
     ),
     only: str = typer.Option(
         "",
-        help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call.",
+        help="Comma-separated presets or job names to train now (e.g. macph,maddpg); the rest wait for a later call. "
+        "A preset selects every job of that preset, also its variants with other settings (a suite's "
+        "navigation-rot180-maddpg-ere is a maddpg job): name jobs to pick one.",
     ),
     save_buffers: bool = typer.Option(
         False,
