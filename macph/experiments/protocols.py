@@ -205,6 +205,21 @@ def suite_job(scenario: str, kind: str, preset: str, label: str | None = None, o
     )
 
 
+FRESH = "maddpg-fresh"
+"""The job label of a study cell's fresh learner: MADDPG from scratch in the changed world alone, for as many
+episodes as a suite job spends there (Continual World's single-task baseline; docs/readings.md, "The fresh
+learner")."""
+
+
+def fresh_job(scenario: str, kind: str) -> Job:
+    """``scenario``'s changed world of ``kind`` alone, learnt from scratch by MADDPG for the changed phase's
+    length (navigation 15,000 episodes, communication 10,000), the update compiled as in the suite jobs."""
+    k = change_kind(scenario, kind)
+    first, second = SUITE_CHANGE_POINTS[scenario]
+    over = {"phases": [dict(k.phase)], "change_points": [], "learner.compile": True}
+    return Job(f"{scenario}-{kind}-{FRESH}", "maddpg", f"{scenario}-ns", second - first, over)
+
+
 def _suite(scenario: str, best: str | None = None) -> Protocol:
     jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
     jobs += tuple(
@@ -212,6 +227,7 @@ def _suite(scenario: str, best: str | None = None) -> Protocol:
         for kind in STUDY_KINDS[scenario]
         for name, over in MECHANISMS.items()
     )
+    jobs += tuple(fresh_job(scenario, kind) for kind in STUDY_KINDS[scenario])
     if best is not None:  # the pre-registered last step (BEST_MECHANISM)
         jobs += tuple(
             suite_job(scenario, kind, "macph", f"macph-{best}", macph_with(best)) for kind in STUDY_KINDS[scenario]
