@@ -19,8 +19,9 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
-from macph.experiments.protocols import MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
+from macph.experiments.protocols import FRESH, MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
+from macph.metrics.adaptation import post_change_auc, terminal_window
 from macph.metrics.intervals import Comparison, Interval, compare, interval
 from macph.rundir import atomic_write_bytes
 
@@ -62,7 +63,8 @@ class Cell:
         return None if m is None else np.asarray(m.recovery_time, dtype=np.float64)
 
 
-def _cells(root: Path) -> dict[tuple[str, str], list[Cell]]:
+def _cells(root: Path, fresh: bool = False) -> dict[tuple[str, str], list[Cell]]:
+    """Per study cell, its methods' cells; with ``fresh`` only its fresh learner's (label :data:`FRESH`)."""
     out: dict[tuple[str, str], list[Cell]] = {}
     for scenario, kinds in STUDY_KINDS.items():
         proto = PROTOCOLS[f"suite-{scenario}"]
@@ -70,7 +72,7 @@ def _cells(root: Path) -> dict[tuple[str, str], list[Cell]]:
             cells = []
             for job in proto.jobs:
                 prefix = f"{scenario}-{kind}-"
-                if not job.name.startswith(prefix):
+                if not job.name.startswith(prefix) or (job.name == prefix + FRESH) != fresh:
                     continue
                 path = root / proto.name / job.name
                 rec = load_finished(path)
@@ -192,6 +194,77 @@ def _best(cells: list[Cell]) -> tuple[Cell | None, str]:
     )
 
 
+def _fresh_scores(cell: Cell, fresh: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(auc, fresh_auc, end, fresh_end)`` per run (docs/readings.md, "The fresh learner"): the AUC of the
+    first W episodes in the changed world with that world's levels, and the mean of the changed phase's last
+    10 % (the fresh learner's: of its run's last 10 %); None where either has not run or has no levels."""
+    if cell.record is None or cell.metrics is None or not cell.metrics.changes or fresh.record is None:
+        return None
+    row = cell.metrics.changes[0]
+    m = row.metrics
+    if m is None:
+        return None
+    length = m.phase_end - m.change
+    ret = np.asarray(cell.record.returns, dtype=np.float64)
+    ret = ret[np.all(np.isfinite(ret), axis=1)]
+    fr = np.asarray(fresh.record.returns, dtype=np.float64)
+    fr = fr[np.all(np.isfinite(fr), axis=1)]
+    if fr.shape[1] < length or fr.shape[0] == 0:
+        return None
+    tw = terminal_window(length)
+    fresh_auc = post_change_auc(fr, 0, m.window, m.r_rand, m.r_ref, phase_end=length)
+    end = ret[:, m.phase_end - tw : m.phase_end].mean(axis=1)
+    fresh_end = fr[:, length - tw : length].mean(axis=1)
+    return np.asarray(m.auc, dtype=np.float64), fresh_auc, end, fresh_end
+
+
+def _warm_word(cmp: Comparison) -> str:
+    d, n = cmp.difference, min(len(cmp.scores_a), len(cmp.scores_b))
+    return "warm start helps" if d.low > 0 else ("warm start hurts" if d.high < 0 else f"inconclusive at {n} runs")
+
+
+def _fresh_section(cells: dict[tuple[str, str], list[Cell]], fresh: dict[tuple[str, str], list[Cell]]) -> list[str]:
+    """Each method against a learner trained from scratch in the changed world (docs/readings.md)."""
+    lines = [
+        "## Warm start against a fresh learner",
+        "",
+        "MADDPG trained from scratch in the changed world alone, for the changed phase's length (the `maddpg-fresh` "
+        "jobs; Continual World's single-task baseline). Per method: the AUC of its first 5,000 episodes in the "
+        "changed world minus the fresh learner's first 5,000 (both normalised with the changed world's levels), "
+        "and the level after the whole phase (the mean of its last 10 %) minus the fresh learner's after as many "
+        "episodes. Below 0 on the level: after as many episodes in the same world a warm-started learner is worse "
+        'than a new one, the loss of plasticity (docs/readings.md, "The fresh learner").',
+        "",
+    ]
+    for key, cs in cells.items():
+        scenario, kind = key
+        f = next(iter(fresh.get(key, [])), None)
+        lines += [f"### {scenario}, `{kind}`", ""]
+        if f is None or f.record is None:
+            lines += ["not run yet" + ("" if f is None else f": `{f.command}`"), ""]
+            continue
+        rows = [(c, got) for c in cs if (got := _fresh_scores(c, f)) is not None]
+        if not rows:
+            lines += ["no method has run yet", ""]
+            continue
+        _, fresh_auc, _, fresh_end = rows[0][1]
+        lines += [
+            f"Fresh MADDPG ({f.record.runs} runs, `{f.path}`): AUC {_vci(_iv(fresh_auc))}, level after the phase "
+            f"{_vci(_iv(fresh_end), 1)}.",
+            "",
+            "| method | AUC | − fresh's [95% CI] | verdict | level after the phase | − fresh's [95% CI] | verdict |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for c, (auc, f_auc, end, f_end) in rows:
+            a, e = compare(auc, f_auc), compare(end, f_end)
+            lines.append(
+                f"| {c.name} | {_vci(_iv(auc))} | {_vci(a.difference)} | {_warm_word(a)} | {_vci(_iv(end), 1)} | "
+                f"{_vci(e.difference, 1)} | {_warm_word(e)} |"
+            )
+        lines.append("")
+    return lines
+
+
 def render_adaptation(root: str | Path) -> str:
     """The generated part of ADAPTATION.md for the suite runs under ``root``."""
     root = Path(root)
@@ -265,6 +338,7 @@ def render_adaptation(root: str | Path) -> str:
     else:
         lines.append(f"- no: the best differs between cells ({', '.join(sorted(set(b for b in bests if b)))})")
     lines += ["", *_best_mechanism(cells), ""]
+    lines += _fresh_section(cells, _cells(root, fresh=True))
     return "\n".join(lines)
 
 

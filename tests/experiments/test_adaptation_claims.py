@@ -99,3 +99,46 @@ def test_the_picked_mechanism_on_macph_is_judged_against_macph(tmp_path: Path, m
     assert "communication `rot90_one`: not run yet: `macph reproduce suite-communication --only " in q
     section = text.split("### communication, `rot180`")[1].split("###")[0]
     assert any(x.startswith("| MACPH + ere |") for x in section.splitlines())  # in the tables and verdicts too
+
+
+def _fresh_run(root: Path, kind: str, level: float, seed: int) -> None:
+    """A communication fresh-learner record: ``level`` throughout the changed world's phase length."""
+    rng = np.random.default_rng(seed)
+    c1, c2 = SUITE_CHANGE_POINTS["communication"]
+    ret = np.full((5, c2 - c1), level) + rng.normal(0.0, 1.0, (5, 1)) + 0.5 * rng.standard_normal((5, c2 - c1))
+    cfg = {
+        "preset": "maddpg",
+        "scenario": "communication-ns",
+        "runs": 5,
+        "episodes": c2 - c1,
+        "change_points": [],
+        "phases": [dict(change_kind("communication", kind).phase)],
+        "eval_every": 500,
+        "learner": to_dict(make_preset("maddpg")),
+    }
+    write_record(root / "suite-communication" / f"communication-{kind}-maddpg-fresh", cfg, ret)
+
+
+def test_each_method_is_judged_against_a_fresh_learner_in_the_changed_world(tmp_path: Path) -> None:
+    """Communication rot180 (scripted -12.7, random -72.5): a fresh learner at -30 has AUC (-30 + 72.5) / 59.8
+    = 0.71; MADDPG at -60 in the changed phase 0.21, so its AUC is 0.50 below and its level 30 below the fresh
+    learner's (warm start hurts); MACPH at -30 is level with it (inconclusive). The fresh job is no method."""
+    root = tmp_path / "scale1"
+    _suite_run(root, "rot180", "maddpg", "maddpg", -60.0, 0)
+    _suite_run(root, "rot180", "macph", "macph", -30.0, 1)
+    out = tmp_path / "ADAPTATION.md"
+    before = write_adaptation(out, root).read_text()
+    assert "not run yet: `macph reproduce suite-communication --only communication-rot180-maddpg-fresh" in before
+    _fresh_run(root, "rot180", -30.0, 7)
+    text = write_adaptation(out, root).read_text()
+    warm = text.split("## Warm start against a fresh learner")[1]
+    section = warm.split("### communication, `rot180`")[1].split("###")[0]
+    assert "Fresh MADDPG (5 runs" in section and "AUC 0.7" in section
+    rows = {line.split(" | ")[0]: line.split(" | ") for line in section.splitlines() if line.startswith("| MA")}
+    assert set(rows) == {"| MADDPG", "| MACPH"}  # the fresh learner is the baseline, not a row
+    assert rows["| MADDPG"][2].startswith("-0.5") and rows["| MADDPG"][3] == "warm start hurts"
+    assert abs(float(rows["| MADDPG"][5].split()[0]) + 30.0) < 1.5  # -30 up to the runs' offsets (sd 1)
+    assert rows["| MADDPG"][6] == "warm start hurts |"
+    assert rows["| MACPH"][3] == "inconclusive at 5 runs" and rows["| MACPH"][6] == "inconclusive at 5 runs |"
+    # the method tables above do not list the fresh job as a method
+    assert "Maddpg + fresh" not in text and "MADDPG + fresh" not in text

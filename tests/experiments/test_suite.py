@@ -7,7 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from macph.envs.suite import CHANGE_KINDS, RHO_GATE, SUITE_CHANGE_POINTS, SUITE_EPISODES, suite_kinds, suite_schedule
+from macph.envs.suite import (
+    CHANGE_KINDS,
+    RHO_GATE,
+    SUITE_CHANGE_POINTS,
+    SUITE_EPISODES,
+    change_kind,
+    suite_kinds,
+    suite_schedule,
+)
 from macph.experiments.adaptation import record_adaptation, windows
 from macph.experiments.protocols import PROTOCOLS, STUDY_KINDS
 from macph.experiments.records import load_record
@@ -20,9 +28,15 @@ def test_the_suite_protocols_cost_no_more_than_the_papers_non_stationary_jobs() 
         assert all(j.episodes <= PROTOCOLS[paper].jobs[0].episodes for j in proto.jobs)
         assert {j.name.split("-")[1] for j in proto.jobs} == set(STUDY_KINDS[scenario])
         for job in proto.jobs:
+            assert job.overrides["learner.compile"] is True
+            if job.name.endswith("-maddpg-fresh"):  # the changed world alone, for the changed phase's length
+                c1, c2 = SUITE_CHANGE_POINTS[scenario]
+                kind = change_kind(scenario, job.name.split("-")[1])
+                assert job.preset == "maddpg" and job.change_points == () and job.episodes == c2 - c1
+                assert job.overrides["phases"] == [dict(kind.phase)] and job.overrides["change_points"] == []
+                continue
             assert job.change_points == SUITE_CHANGE_POINTS[scenario] and job.episodes == SUITE_EPISODES[scenario]
             assert job.overrides["phases"][0] == {} and job.overrides["phases"][2] == {}
-            assert job.overrides["learner.compile"] is True
             # a shrunk job is not compiled: compiling would take longer than the job
             assert "learner.compile" not in scaled_overrides(job, proto, 0.02, 2)
             assert scaled_overrides(job, proto, 1.0, 5)["learner.compile"] is True
