@@ -21,7 +21,7 @@ from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
 from macph.experiments.protocols import FRESH, MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
-from macph.metrics.adaptation import post_change_auc, terminal_window
+from macph.metrics.adaptation import ChangeMetrics, post_change_auc, terminal_window
 from macph.metrics.intervals import Comparison, Interval, compare, interval
 from macph.rundir import atomic_write_bytes
 
@@ -194,28 +194,22 @@ def _best(cells: list[Cell]) -> tuple[Cell | None, str]:
     )
 
 
-def _fresh_scores(cell: Cell, fresh: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """``(auc, fresh_auc, end, fresh_end)`` per run (docs/readings.md, "The fresh learner"): the AUC of the
-    first W episodes in the changed world with that world's levels, and the mean of the changed phase's last
-    10 % (the fresh learner's: of its run's last 10 %); None where either has not run or has no levels."""
-    if cell.record is None or cell.metrics is None or not cell.metrics.changes or fresh.record is None:
+def _first_change(cell: Cell) -> ChangeMetrics | None:
+    """The metrics of the cell's change into the changed world (None until it has run, or without levels)."""
+    if cell.record is None or cell.metrics is None or not cell.metrics.changes:
         return None
-    row = cell.metrics.changes[0]
-    m = row.metrics
-    if m is None:
-        return None
-    length = m.phase_end - m.change
-    ret = np.asarray(cell.record.returns, dtype=np.float64)
-    ret = ret[np.all(np.isfinite(ret), axis=1)]
-    fr = np.asarray(fresh.record.returns, dtype=np.float64)
-    fr = fr[np.all(np.isfinite(fr), axis=1)]
-    if fr.shape[1] < length or fr.shape[0] == 0:
-        return None
-    tw = terminal_window(length)
-    fresh_auc = post_change_auc(fr, 0, m.window, m.r_rand, m.r_ref, phase_end=length)
-    end = ret[:, m.phase_end - tw : m.phase_end].mean(axis=1)
-    fresh_end = fr[:, length - tw : length].mean(axis=1)
-    return np.asarray(m.auc, dtype=np.float64), fresh_auc, end, fresh_end
+    return cell.metrics.changes[0].metrics
+
+
+def _finite_runs(rec: RunRecord) -> np.ndarray:
+    """``[R', E]`` float64: the record's runs without non-finite returns (as the adaptation metrics use)."""
+    ret = np.asarray(rec.returns, dtype=np.float64)
+    return ret[np.all(np.isfinite(ret), axis=1)]
+
+
+def _end_level(ret: np.ndarray, stop: int, length: int) -> np.ndarray:
+    """``[R]``: the mean of the last 10 % (:func:`terminal_window`) of a ``length``-episode phase ending at ``stop``."""
+    return ret[:, stop - terminal_window(length) : stop].mean(axis=1)
 
 
 def _warm_word(cmp: Comparison) -> str:
@@ -243,11 +237,15 @@ def _fresh_section(cells: dict[tuple[str, str], list[Cell]], fresh: dict[tuple[s
         if f is None or f.record is None:
             lines += ["not run yet" + ("" if f is None else f": `{f.command}`"), ""]
             continue
-        rows = [(c, got) for c in cs if (got := _fresh_scores(c, f)) is not None]
-        if not rows:
+        rows = [(c, m) for c in cs if (m := _first_change(c)) is not None]
+        fr = _finite_runs(f.record)
+        if not rows or fr.shape[0] == 0 or fr.shape[1] < rows[0][1].phase_end - rows[0][1].change:
             lines += ["no method has run yet", ""]
             continue
-        _, fresh_auc, _, fresh_end = rows[0][1]
+        m0 = rows[0][1]  # the changed world's window and levels, the same for every method of the cell
+        length = m0.phase_end - m0.change
+        fresh_auc = post_change_auc(fr, 0, m0.window, m0.r_rand, m0.r_ref, phase_end=length)
+        fresh_end = _end_level(fr, length, length)
         lines += [
             f"Fresh MADDPG ({f.record.runs} runs, `{f.path}`): AUC {_vci(_iv(fresh_auc))}, level after the phase "
             f"{_vci(_iv(fresh_end), 1)}.",
@@ -255,8 +253,10 @@ def _fresh_section(cells: dict[tuple[str, str], list[Cell]], fresh: dict[tuple[s
             "| method | AUC | − fresh's [95% CI] | verdict | level after the phase | − fresh's [95% CI] | verdict |",
             "|---|---|---|---|---|---|---|",
         ]
-        for c, (auc, f_auc, end, f_end) in rows:
-            a, e = compare(auc, f_auc), compare(end, f_end)
+        for c, m in rows:
+            auc = np.asarray(m.auc, dtype=np.float64)
+            end = _end_level(_finite_runs(c.record), m.phase_end, length)  # type: ignore[arg-type]
+            a, e = compare(auc, fresh_auc), compare(end, fresh_end)
             lines.append(
                 f"| {c.name} | {_vci(_iv(auc))} | {_vci(a.difference)} | {_warm_word(a)} | {_vci(_iv(end), 1)} | "
                 f"{_vci(e.difference, 1)} | {_warm_word(e)} |"
