@@ -45,6 +45,7 @@ __all__ = [
     "claim_output_file",
     "claim_output_folder",
     "describe",
+    "folder_lock",
     "is_moved_aside",
     "listing",
     "move_aside",
@@ -250,8 +251,7 @@ def output_folder(
         yield written
         return
     existed = out.exists()
-    fd = _lock_folder(out)
-    try:
+    with folder_lock(out):
         # again under the lock: another command may have written here since the first check (it left a
         # complete manifest, so this passes; a folder that became foreign meanwhile is refused, not moved)
         claim_output_folder(out, flag, patterns, overwrite=False, run_dirs=run_dirs)
@@ -269,6 +269,14 @@ def output_folder(
             if f.parent.resolve() == out.resolve() and f.is_file():
                 files[f.name] = _sha256(f)
         _write_manifest(out, files, incomplete=False)
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path) -> Iterator[None]:
+    """Hold the folder ``out`` exclusively for the block (:func:`_lock_folder`; created if needed)."""
+    fd = _lock_folder(out)
+    try:
+        yield
     finally:
         os.close(fd)  # releases the lock
 

@@ -7,9 +7,7 @@ process pool (``jobs > 1``); on a cluster the same job function is dispatched as
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
-import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -21,6 +19,7 @@ from macph.outdir import (
     REPORT_NAMES,
     check_out_text,
     claim_output_folder,
+    folder_lock,
     is_moved_aside,
     move_aside,
     output_folder,
@@ -286,13 +285,9 @@ def protocol_lock(proto_dir: Path) -> Iterator[None]:
     ``reproduce --only`` calls of one protocol (two lanes of one study) then check and write its
     ``protocol.json`` and ``report/`` one after the other, each over one consistent set of finished jobs
     (``report/`` alone is also held by :func:`macph.outdir.output_folder` while it is written). Trainings run
-    outside the lock. The folder must exist."""
-    fd = os.open(proto_dir, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+    outside the lock."""
+    with folder_lock(proto_dir):
         yield
-    finally:
-        os.close(fd)  # releases the lock
 
 
 def _protocol_name(path: Path) -> str | None:
