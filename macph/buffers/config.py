@@ -7,9 +7,20 @@ from typing import Literal, get_args
 
 __all__ = ["NewPriority", "RecentWeight", "ReplayConfig", "ReplayKind", "WeightNorm", "per_run", "PER_RUN_FIELDS"]
 
-PER_RUN_FIELDS = ("learner.replay.recent", "learner.apsn.sigma0", "learner.apsn.sigma_des")
+PER_RUN_FIELDS = (
+    "learner.replay.recent",
+    "learner.apsn.sigma0",
+    "learner.apsn.sigma_des",
+    # the responses to a change (macph.adapt.config.ADAPT_PER_RUN_FIELDS): the arms of a comparison in one job
+    "adapt.reset",
+    "adapt.replay",
+    "adapt.warmup",
+    "adapt.explore",
+    "adapt.library",
+)
 """Fields that take one value per run (a list as long as ``runs``) as well as one value for all: the
-grid points of Figures 4 and 5 then train as the runs of one batched job (docs/design-choices.md)."""
+grid points of Figures 4 and 5, or the arms of a comparison of responses to a change, then train as the runs
+of one batched job (docs/design-choices.md)."""
 
 
 def per_run(value: float | tuple[float, ...], runs: int, name: str) -> tuple[float, ...]:

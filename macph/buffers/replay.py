@@ -36,6 +36,19 @@ Shared batches (``groups = 1``)
     set: ``obs``/``act``/``next_obs`` and ``weights``/``indices`` are broadcast views along the
     learning-agent axis (no copies), ``rew``/``done`` still hold each agent's own values. A slot's
     new priority is the max of the agents' |δ| (as the max over twin critics).
+
+Forgetting
+    ``forget(runs)`` empties the replay of some runs (a change point in their environment) without
+    touching the others: each selected run stops sampling every transition stored so far, as if its
+    ring had been emptied now, while the shared pointer, ``len`` and the storage stay as they are. A
+    run keeps ``_forgot_at[r]``, the number of adds made when it last forgot, and can sample its
+    ``stored()[r] = min(len, adds since then)`` newest slots. Uniform draws map the same uniforms onto
+    those slots; the sum-trees of a forgetting run are zeroed (the new entries start again from the
+    initial running max 1) and its IS weights use n = its own count. A run with nothing (or, with
+    staging, no D part) to sample from still gets a batch, any slots with weights 1, so ``sample``
+    never fails for it: the caller discards that run's update (``stored()`` says which). Runs that
+    never forgot sample bit for bit as before, and while no run has a forgotten slot left the code
+    path is the one without forgetting.
 """
 
 from __future__ import annotations
@@ -142,6 +155,10 @@ class ReplayBuffer(ABC):
         self._data = torch.from_numpy(self._np)  # shares memory with self._np
         self._ptr = 0  # next slot to write (the same in every run: runs add in lockstep)
         self._size = 0
+        self._added = 0  # transitions ever added per run (the same in every run)
+        # per run: _added when the run last forgot (0 = never); see the module docstring, "Forgetting"
+        self._forgot_at = np.zeros(R, dtype=np.int64)
+        self._forgetting = False  # some run may still hold forgotten slots (else: the plain code path)
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(_STREAM_KEY,))))
 
     # ------------------------------------------------------------------ size and memory
@@ -161,6 +178,53 @@ class ReplayBuffer(ABC):
 
     def _tree_bytes_per_slot_per_run(self) -> int:
         return 0
+
+    # ------------------------------------------------------------------ forgetting
+    def stored(self) -> np.ndarray:
+        """Transitions each run can sample now, ``[R]`` int64: ``min(len, adds since the run last forgot)``
+        (``len(self)`` for every run that never forgot)."""
+        return np.minimum(self._size, self._added - self._forgot_at).astype(np.int64)
+
+    def forget(self, runs: ArrayLike | list[int] | tuple[int, ...]) -> None:
+        """Forget everything the selected runs have stored so far (see the module docstring, "Forgetting").
+
+        Args:
+            runs: a bool mask ``[R]`` or a sequence of run indices. Transitions added afterwards are
+                sampled normally; the other runs, the pointer and ``len`` are untouched.
+        """
+        mask = self._run_mask(runs, "forget")
+        if not mask.any():
+            return
+        self._forgot_at[mask] = self._added
+        self._forgetting = True
+        self._on_forget(mask)
+
+    def _run_mask(self, runs: Any, what: str) -> np.ndarray:
+        """``runs`` (bool ``[R]`` or run indices) as a bool mask ``[R]``."""
+        a = _to_numpy(runs)
+        R = self.num_runs
+        if a.dtype == bool:
+            if a.shape != (R,):
+                raise ValueError(f"{what}: a bool runs mask must have shape [R={R}], got {list(a.shape)}")
+            return a.copy()
+        a = a.reshape(-1)
+        if a.size and a.dtype.kind not in "iu":
+            raise ValueError(f"{what}: runs must be a bool mask [R] or run indices, got dtype {a.dtype}")
+        if a.size and (a.min() < 0 or a.max() >= R):
+            raise ValueError(f"{what}: run indices must lie in [0, {R}), got {a.tolist()}")
+        mask = np.zeros(R, dtype=bool)
+        mask[a.astype(np.int64)] = True
+        return mask
+
+    def _forget_active(self) -> bool:
+        """Whether some run still holds forgotten slots; clears the flag once every run's ring is valid
+        again, so the plain code path returns (it gives the same results then)."""
+        if self._forgetting and bool(np.all(self._added - self._forgot_at >= self._size)):
+            self._forgetting = False
+        return self._forgetting
+
+    def _on_forget(self, mask: np.ndarray) -> None:  # noqa: B027 - a hook, a no-op by default
+        """Hook: kind-specific bookkeeping after the runs ``mask [R]`` forgot."""
 
     def stats(self) -> dict[str, float]:
         """Scalars worth logging about the buffer's state (none for uniform replay)."""
@@ -191,6 +255,7 @@ class ReplayBuffer(ABC):
             row[:, cols] = a.reshape(self.num_runs, -1)
         self._ptr = (slot + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
+        self._added += 1
         self._on_add()
 
     def _on_add(self) -> None:  # noqa: B027 - a hook, a no-op by default
@@ -205,10 +270,13 @@ class ReplayBuffer(ABC):
             beta: importance-sampling exponent in [0, 1] (ignored by uniform replay).
 
         Returns:
-            A ``Batch`` (shapes in ``batch.py``); weights are ones for uniform replay.
+            A ``Batch`` (shapes in ``batch.py``); weights are ones for uniform replay. A run that forgot
+            draws only from its ``stored()`` newest transitions; one with none (or too few for its kind,
+            e.g. an empty D part with staging) gets any slots with finite weights (1): discard its update.
 
         Raises:
-            ValueError: if fewer than ``batch_size`` transitions are stored, or for a bad argument.
+            ValueError: if fewer than ``batch_size`` transitions are stored (``len``, whatever the runs
+                forgot), or for a bad argument.
         """
         if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size <= 0:
             raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
@@ -268,8 +336,11 @@ class ReplayBuffer(ABC):
         )
 
     # ------------------------------------------------------------------ priorities
-    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:  # noqa: B027 - uniform: no-op
-        """Set new priorities from absolute TD errors (``[R, N, B]`` each; no-op for uniform)."""
+    def update_priorities(  # noqa: B027 - uniform: no-op
+        self, indices: ArrayLike, td_abs: ArrayLike, runs: ArrayLike | None = None
+    ) -> None:
+        """Set new priorities from absolute TD errors (``[R, N, B]`` each; no-op for uniform). ``runs``: an
+        optional bool mask ``[R]``; only those runs' priorities change."""
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
@@ -293,6 +364,8 @@ class ReplayBuffer(ABC):
             # writes only the filled part.
             "data": torch.from_numpy(self._np[: self._size]),
             "rng": self._rng.bit_generator.state,
+            "added": self._added,
+            "forgot_at": torch.from_numpy(self._forgot_at.copy()),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -316,6 +389,15 @@ class ReplayBuffer(ABC):
             )
         if not (0 <= size <= self.capacity and 0 <= ptr < self.capacity):
             raise ValueError(f"load_state_dict: bad size/ptr {size}/{ptr} for capacity {self.capacity}")
+        added = int(state.get("added", size))  # older checkpoints: as if never wrapped (only forget reads it)
+        forgot_at = np.zeros(self.num_runs, dtype=np.int64)
+        if "forgot_at" in state:  # older checkpoints: no run ever forgot
+            forgot_at = _to_numpy(state["forgot_at"]).astype(np.int64).reshape(-1).copy()
+        if added < size or forgot_at.shape != (self.num_runs,) or np.any(forgot_at < 0) or np.any(forgot_at > added):
+            raise ValueError(
+                f"load_state_dict: bad added/forgot_at {added}/{forgot_at.tolist()} for size {size} and "
+                f"{self.num_runs} runs"
+            )
         if size and data.ctypes.data != self._np.ctypes.data:  # skip a state_dict of this very buffer
             self._np[:size] = data  # numpy handles any other overlap
         # Clear only what this buffer had filled beyond the restored part; never-filled slots are
@@ -323,11 +405,14 @@ class ReplayBuffer(ABC):
         self._np[size : max(size, self._size)] = 0.0
         self._size, self._ptr = size, ptr
         self._rng.bit_generator.state = state["rng"]
+        self._added, self._forgot_at = added, forgot_at
+        self._forgetting = bool(np.any(added - forgot_at < size))
 
 
 class UniformReplay(ReplayBuffer):
     """MADDPG's replay: every (run, agent) draws B slots uniformly, with replacement, from the
-    filled part of its run's ring (``make_index``). Weights are ones."""
+    filled part of its run's ring (``make_index``). Weights are ones. A run that forgot maps the same
+    uniforms onto its ``stored()`` newest slots (its newest slot when it has none)."""
 
     kind = "uniform"
 
@@ -337,6 +422,12 @@ class UniformReplay(ReplayBuffer):
         # uniforms never depend on anything but the call sequence (see the module docstring).
         u = self._rng.random(shape)
         idx = np.minimum((u * self._size).astype(np.int64), self._size - 1)
+        if self._forget_active():
+            n = self.stored()
+            part = n < self._size  # runs holding forgotten slots
+            nr = np.maximum(n[part], 1)[:, None, None]  # none stored: the newest slot
+            age = np.minimum((u[part] * nr).astype(np.int64), nr - 1)  # 0 = the oldest valid, nr - 1 = the newest
+            idx[part] = (self._ptr - nr + age) % self.capacity
         return idx, np.ones(shape, dtype=np.float32)
 
     def sample_recent(self, batch_size: int, window: int) -> Batch:
@@ -344,7 +435,8 @@ class UniformReplay(ReplayBuffer):
         ``window`` newest transitions of its run (all stored ones when fewer are stored): ERE's draw (Wang &
         Ross 2019; ``LearnerConfig.ere`` computes the window). The same number of uniforms as :meth:`sample`
         (``[R, L, B]``, mapped by ``floor(u·c)`` onto the c = min(window, len) newest slots), so run r's batch
-        depends only on its own data and the call sequence; weights are ones.
+        depends only on its own data and the call sequence; weights are ones. A run that forgot takes
+        c = min(window, ``stored()[r]``) (its newest slot when that is 0).
 
         Raises:
             ValueError: for a bad argument, or if fewer than ``batch_size`` transitions are stored.
@@ -358,9 +450,11 @@ class UniformReplay(ReplayBuffer):
                 f"cannot sample a batch of {batch_size}: the buffer holds {self._size} transitions "
                 f"per run; wait until len(buffer) >= batch_size"
             )
-        c = min(int(window), self._size)
+        c: int | np.ndarray = min(int(window), self._size)
         shape = (self.num_runs, self.groups, int(batch_size))
         u = self._rng.random(shape)
+        if self._forget_active():  # per run: c_r = min(window, stored), at least 1 (the newest slot)
+            c = np.maximum(np.minimum(int(window), self.stored()), 1)[:, None, None]
         age = np.minimum((u * c).astype(np.int64), c - 1)  # 0 = the oldest of the window, c - 1 = the newest
         idx = (self._ptr - c + age) % self.capacity
         return self._gather(idx, np.ones(shape, dtype=np.float32))
@@ -377,6 +471,11 @@ class PrioritisedReplay(ReplayBuffer):
     next ``sample``/``update_priorities``/``state_dict``, in one vectorised tree update: appending
     costs no tree work per environment step, and the result is the same because ``max_p`` only
     changes inside ``update_priorities``, which flushes first.
+
+    ``forget`` zeroes the selected runs' trees (a zero leaf is never drawn; a draw that float rounding
+    lands on one is moved onto the run's newest valid slot) and resets their running max to 1, so the
+    post-forget transitions are sampled as in a fresh buffer holding only them: their IS weights use
+    n = ``stored()[r]`` and ``weight_norm='buffer'`` takes the smallest positive leaf.
 
     Reads ``cfg.alpha`` (priority exponent), ``cfg.eps`` (added to |TD error|), ``cfg.weight_norm``,
     ``cfg.priority_clip`` and ``cfg.new_priority``; arguments as ``ReplayBuffer``.
@@ -416,6 +515,30 @@ class PrioritisedReplay(ReplayBuffer):
 
     def _on_add(self) -> None:
         self._pending += 1
+
+    def _on_forget(self, mask: np.ndarray) -> None:
+        self.flush()  # the pending (pre-forget) entries first, so that nothing of them survives the clear
+        trees = np.repeat(mask, self.groups)
+        self.tree.clear(trees)
+        self._max_p[trees] = 1.0  # a fresh buffer's initial running max
+
+    _d_offset = 0
+    """How many of the newest slots are outside the sampled main part D (staged composite: ``recent``)."""
+
+    def _tree_stored(self) -> np.ndarray:
+        """``stored()`` per tree, ``[T]``."""
+        return np.repeat(self.stored(), self.groups)
+
+    def _tree_mask(self, runs: Any) -> np.ndarray | None:
+        """An ``update_priorities`` runs mask as a tree mask ``[T]`` (None: every tree)."""
+        return None if runs is None else np.repeat(self._run_mask(runs, "update_priorities"), self.groups)
+
+    def _valid_main(self, idx: np.ndarray) -> np.ndarray:
+        """``[T, K]``: whether slot ``idx[t, k]`` may take a priority in tree t. Trees of runs holding
+        forgotten slots accept only their post-forget D slots; every other tree accepts every slot."""
+        stored = self._tree_stored()[:, None]
+        age = (self._ptr - 1 - idx) % self.capacity  # 0 = the newest transition
+        return (stored >= self._size) | ((age < stored) & (age >= self._d_offset))
 
     def stats(self) -> dict[str, float]:
         """``mean_leaf_priority`` (leaves hold p^alpha, averaged over slots and trees) and ``max_priority``
@@ -466,6 +589,8 @@ class PrioritisedReplay(ReplayBuffer):
         self.flush()
         n = self._size if n_main is None else n_main
         slots = self._main_slots(self.tree.stratified_sample(k, self._rng, self._size, counts))
+        if self._forget_active():
+            return self._sample_raw_forgetting(slots, beta, n)
         prob = self.tree.get(slots) / self.tree.total()[:, None]
         w = (n * prob) ** (-beta)
         if self.weight_norm == "batch":
@@ -473,6 +598,34 @@ class PrioritisedReplay(ReplayBuffer):
         else:  # baselines: by the largest possible weight, from the smallest priority stored
             p_min = self.tree.min(positive=self._zero_leaves) / self.tree.total()
             norm = ((n * p_min) ** (-beta))[:, None]
+        return slots, w, norm
+
+    def _sample_raw_forgetting(
+        self, slots: np.ndarray, beta: float, n: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_sample_raw``'s tail while some run holds forgotten slots: tree t's n is its own |D|
+        (``stored`` less the ``_d_offset`` newest), a draw on a zero leaf of such a run moves onto its
+        newest D slot, and a tree with |D| = 0 gets its newest slot with raw weight and normaliser 1.
+        Trees of runs holding no forgotten slot compute exactly what the plain path computes."""
+        off = self._size - n  # the newest slots outside D
+        stored = self._tree_stored()
+        n_t = np.maximum(stored - off, 0)[:, None]  # [T, 1]
+        part = (stored < self._size)[:, None]  # trees of runs holding forgotten slots
+        empty = n_t == 0
+        if part.any():
+            fix = part & (self.tree.get(slots) == 0)  # rounding (or the clamp) landed on a forgotten slot
+            to = np.where(empty, self._ptr - 1, self._ptr - 1 - off) % self.capacity  # [T, 1]
+            slots = np.where(fix | empty, to, slots)
+        total = self.tree.total()[:, None]
+        total = np.where(empty, 1.0, total)
+        prob = np.where(empty, 1.0, self.tree.get(slots) / total)
+        n_w = np.maximum(n_t, 1)
+        w = (n_w * prob) ** (-beta)
+        if self.weight_norm == "batch":
+            norm = w.max(axis=1, keepdims=True)
+        else:  # the smallest positive leaf: zero leaves (forgotten, staged) are not part of the distribution
+            p_min = self.tree.min(positive=True)[:, None] / total
+            norm = np.where(empty, 1.0, (n_w * p_min) ** (-beta))
         return slots, w, norm
 
     _zero_leaves = False
@@ -493,18 +646,21 @@ class PrioritisedReplay(ReplayBuffer):
         shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
 
-    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike, runs: ArrayLike | None = None) -> None:
         """p = |td| + eps per sampled slot; leaf = p^alpha; the running max takes p.
 
         Args:
             indices: ``[R, N, B]`` slots (``Batch.indices``).
             td_abs: ``[R, N, B]`` absolute TD errors of those transitions (the abs is re-taken).
+            runs: optional bool mask ``[R]`` (or run indices): only those runs' leaves and running max
+                change; the other runs' trees stay exactly as they are. None = every run.
 
         A slot repeated within one (run, agent) row keeps the value of its last occurrence. With
         ``groups = 1`` the agents' batches are one shared draw, and a slot takes the max over agents.
+        A slot a run has forgotten (see ``forget``) is skipped for that run.
         """
         idx, td = self._check_priority_args(indices, td_abs)
-        self._apply_priorities(idx, td)
+        self._apply_priorities(idx, td, self._tree_mask(runs))
 
     def _check_priority_args(self, indices: ArrayLike, td_abs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         idx = _to_numpy(indices)
@@ -529,13 +685,25 @@ class PrioritisedReplay(ReplayBuffer):
             idx, td = idx[:, :1], np.abs(td).max(axis=1, keepdims=True)
         return idx.astype(np.int64), td
 
-    def _apply_priorities(self, idx: np.ndarray, td: np.ndarray) -> None:
+    def _apply_priorities(self, idx: np.ndarray, td: np.ndarray, trees: np.ndarray | None = None) -> None:
+        """Write the priorities of ``td`` at ``idx`` (``[T, K]`` after a reshape) into the trees ``trees``
+        (bool ``[T]``; None = all), skipping slots a tree's run has forgotten."""
         if idx.shape[-1] == 0:
             return
         self.flush()  # new entries first take the *old* max priority
         p = self._priority(td).reshape(self.num_trees, -1)
-        self.tree.update(idx.reshape(self.num_trees, -1), p**self.alpha)
-        self._max_p = np.maximum(self._max_p, p.max(axis=1))
+        idx = idx.reshape(self.num_trees, -1)
+        write = None if trees is None else np.broadcast_to(trees[:, None], idx.shape)
+        if self._forget_active():
+            write = self._valid_main(idx) if write is None else write & self._valid_main(idx)
+        if write is None:
+            self.tree.update(idx, p**self.alpha)
+            self._max_p = np.maximum(self._max_p, p.max(axis=1))
+            return
+        # a skipped entry writes its slot's current leaf back (every occurrence of a slot in a row is
+        # skipped alike), which leaves that tree bit for bit as it was (sumtree's invariant)
+        self.tree.update(idx, np.where(write, p**self.alpha, self.tree.get(idx)))
+        self._max_p = np.maximum(self._max_p, np.where(write, p, -np.inf).max(axis=1))
 
     def state_dict(self) -> dict[str, Any]:
         """As ``ReplayBuffer.state_dict`` plus the trees' filled leaves and the running max."""
@@ -618,14 +786,16 @@ class CompositeReplay(PrioritisedReplay):
         self.recent_weight = cfg.recent_weight
         self.staging = bool(cfg.staging)
         self._zero_leaves = self.staging
-        self._added = 0  # transitions ever added per run (staging: the FIFO order of T)
+        self._d_offset = self.recent if self.staging else 0
+        # (ReplayBuffer._added, the transitions ever added per run, gives the FIFO order of T with staging)
         # staging: the priority (before alpha) each transition in T will carry into D, by add order
         # modulo recent; NaN = not yet set (takes the new-entry priority on leaving T).
         self._stage_p = np.full((self.num_trees, self.recent), np.nan)
 
-    def _on_add(self) -> None:
-        super()._on_add()
-        self._added += 1
+    def _on_forget(self, mask: np.ndarray) -> None:
+        super()._on_forget(mask)
+        # staged priorities of forgotten transitions are dropped: they leave T with leaf 0 (see flush)
+        self._stage_p[np.repeat(mask, self.groups)] = np.nan
 
     def _check_batch_size(self, batch_size: int) -> None:
         if batch_size <= self.recent:
@@ -656,6 +826,9 @@ class CompositeReplay(PrioritisedReplay):
             leaves = np.where(np.isnan(staged), new_leaf[:, None], np.nan_to_num(staged) ** self.alpha)
             never = left >= M - n  # added and left within this flush: never staged
             leaves[:, never] = new_leaf[:, None]
+            if self._forget_active():  # a transition its run forgot enters D with leaf 0
+                fa = np.repeat(self._forgot_at, self.groups)[:, None]
+                leaves = np.where(left[None, :] < fa, 0.0, leaves)
             self.tree.update_columns(left % self.capacity, leaves)
         entered = np.arange(max(M - n, M - k), M, dtype=np.int64)  # the newest, now in T
         self.tree.update_columns(entered % self.capacity, np.zeros((self.num_trees, 1)))
@@ -682,6 +855,8 @@ class CompositeReplay(PrioritisedReplay):
         recent = (self._ptr - k + np.arange(k, dtype=np.int64)) % self.capacity  # oldest..newest
         T = self.num_trees
         slots = np.concatenate([np.broadcast_to(recent, (T, k)), d_slots], axis=1)
+        if self._forget_active():
+            slots[:, :k] = self._recent_slots(np.full((T, 1), k), k)
         w = self._weights(d_raw, norm, k)
         shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
@@ -696,10 +871,20 @@ class CompositeReplay(PrioritisedReplay):
         j = np.arange(batch_size, dtype=np.int64)[None, :]
         is_recent = j < kt  # [T, B]
         d_at = np.clip(j - kt, 0, width - 1)  # D column of batch position j
-        slots = np.where(is_recent, (self._ptr - kt + j) % self.capacity, np.take_along_axis(d_slots, d_at, 1))
+        recent = self._recent_slots(kt, batch_size) if self._forget_active() else (self._ptr - kt + j) % self.capacity
+        slots = np.where(is_recent, recent, np.take_along_axis(d_slots, d_at, 1))
         w = self._weights(np.take_along_axis(d_raw, d_at, 1), norm, d_valid=~is_recent)
         shape = (self.num_runs, self.groups, batch_size)
         return slots.reshape(shape), w.reshape(shape)
+
+    def _recent_slots(self, kt: np.ndarray, width: int) -> np.ndarray:
+        """The recent part's slots ``[T, width]`` (columns j < ``kt [T, 1]``, oldest..newest) while some run
+        holds forgotten slots: a run with fewer than k_t stored repeats its valid newest slots (its newest
+        slot when it has none); the others get their k_t newest slots, as without forgetting."""
+        age = kt - 1 - np.arange(width, dtype=np.int64)[None, :]  # 0 = the newest
+        stored = np.maximum(self._tree_stored(), 1)[:, None]
+        age = np.where(age >= 0, age % stored, age)
+        return (self._ptr - 1 - age) % self.capacity
 
     def _weights(
         self, d_raw: np.ndarray, norm: np.ndarray, k: int = 0, d_valid: np.ndarray | None = None
@@ -731,11 +916,13 @@ class CompositeReplay(PrioritisedReplay):
             return place(np.ones((1, 1)), d_w)
         return place(mean(d_w), d_w)  # mean
 
-    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike) -> None:
+    def update_priorities(self, indices: ArrayLike, td_abs: ArrayLike, runs: ArrayLike | None = None) -> None:
         """As ``PrioritisedReplay.update_priorities`` for the D part ``[..., recent:]``; with ``staging`` the
         recent part ``[..., :recent]`` sets the priorities its transitions will carry into D. With per-run
-        |T| the D part of tree t's row starts at its own k_t."""
+        |T| the D part of tree t's row starts at its own k_t. ``runs`` (bool ``[R]``): only those runs'
+        leaves, staged priorities and running max change; forgotten transitions are skipped."""
         idx, td = self._check_priority_args(indices, td_abs)
+        trees = self._tree_mask(runs)
         k = self.recent
         if idx.shape[-1] <= k:
             raise ValueError(
@@ -751,19 +938,25 @@ class CompositeReplay(PrioritisedReplay):
             m = np.arange(width, dtype=np.int64)[None, :]
             at = np.where(m < B - kt, kt + m, kt)
             idx2, td2 = idx.reshape(self.num_trees, B), td.reshape(self.num_trees, B)
-            self._apply_priorities(np.take_along_axis(idx2, at, 1), np.take_along_axis(td2, at, 1))
+            self._apply_priorities(np.take_along_axis(idx2, at, 1), np.take_along_axis(td2, at, 1), trees)
             return
         if self.staging:
             self.flush()
             p = self._priority(td[..., :k]).reshape(self.num_trees, k)  # oldest..newest of T
             order = (self._added - k + np.arange(k)) % k
-            self._stage_p[:, order] = p
-        self._apply_priorities(idx[..., k:], td[..., k:])
+            forgetting = self._forget_active()
+            if trees is None and not forgetting:
+                self._stage_p[:, order] = p
+            else:
+                write = np.ones((self.num_trees, k), dtype=bool) if trees is None else np.repeat(trees[:, None], k, 1)
+                if forgetting:  # position j holds the transition of age k - 1 - j: only post-forget ones
+                    write &= (k - 1 - np.arange(k))[None, :] < self._tree_stored()[:, None]
+                self._stage_p[:, order] = np.where(write, p, self._stage_p[:, order])
+        self._apply_priorities(idx[..., k:], td[..., k:], trees)
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["recent"] = self._recent_arg
-        state["added"] = self._added
+        state["recent"] = self._recent_arg  # ("added", ReplayBuffer's, gives T's FIFO order)
         state["stage_p"] = torch.from_numpy(self._stage_p.copy())
         return state
 
@@ -773,8 +966,7 @@ class CompositeReplay(PrioritisedReplay):
                 f"load_state_dict: recent mismatch: checkpoint has {state.get('recent')!r}, "
                 f"this buffer has {self._recent_arg!r}"
             )
-        super().load_state_dict(state)
-        self._added = int(state.get("added", self._size))
+        super().load_state_dict(state)  # restores _added ("added"; older checkpoints: len)
         if "stage_p" in state:
             self._stage_p = _to_numpy(state["stage_p"]).astype(np.float64).copy()
 

@@ -194,6 +194,26 @@ class SumTree:
         if top > 0:
             self._rebuild_range(0, top - 1)
 
+    def clear(self, trees: np.ndarray) -> None:
+        """Set every leaf of the trees ``trees`` (bool ``[T]``) to 0, leaving the other trees untouched.
+
+        Zeroes only the leaves below the high-water mark and their ancestors' bands (every other node
+        is already 0), so each cleared node is ``fl(0 + 0)`` of its children: the invariant holds.
+        """
+        trees = np.asarray(trees, dtype=bool)
+        if trees.shape != (self.num_trees,):
+            raise ValueError(f"trees must be a bool mask [num_trees={self.num_trees}], got {trees.shape}")
+        rows = np.flatnonzero(trees)
+        hw = int(self._high_water.max())
+        if rows.size == 0 or hw == 0:
+            return
+        a, b = self.n_leaves, self.n_leaves + hw - 1
+        t = self._tree
+        t[rows, a : b + 1] = 0.0
+        while a > 1:
+            a, b = a >> 1, b >> 1
+            t[rows, a : b + 1] = 0.0
+
     # ------------------------------------------------------------------ search
     def find_prefixsum(self, mass: np.ndarray) -> np.ndarray:
         """For each ``mass[t, k]``, the first slot of tree t whose inclusive prefix sum exceeds it.

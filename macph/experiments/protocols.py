@@ -220,6 +220,40 @@ def fresh_job(scenario: str, kind: str) -> Job:
     return Job(f"{scenario}-{kind}-{FRESH}", "maddpg", f"{scenario}-ns", second - first, over)
 
 
+ORACLE_ARMS = {
+    "adapt.reset": ("all", "none", "all"),
+    "adapt.replay": ("keep", "empty", "empty"),
+    "adapt.warmup": (True, False, True),
+    "adapt.explore": (True, False, True),
+}
+"""The oracle 2×2's three arms trained in one job (docs/readings.md, "Responses to a change, and the oracle 2×2"):
+networks reset (replay kept), replay emptied (networks kept), both; the fourth cell is the study's warm learner."""
+ORACLE_PRESETS = {
+    "navigation": {"rot180": ("maddpg", "macph"), "offset": ("maddpg",)},
+    "communication": {"rot180": ("maddpg", "macph"), "rot90_one": ("maddpg",)},
+}
+"""Who the 2×2 trains in each study cell: MADDPG everywhere, MACPH on both reversals."""
+
+
+def oracle_job(scenario: str, kind: str, preset: str) -> Job:
+    """``preset`` on the suite's schedule for ``kind`` with the change points told: the three arms of
+    :data:`ORACLE_ARMS` as the runs of one job, each with the library (its first-world snapshot at the return)."""
+    base = suite_job(scenario, kind, preset)
+    over = {**base.overrides, "adapt.trigger": "oracle", "adapt.library": True}
+    grid = {k: list(v) for k, v in ORACLE_ARMS.items()}
+    return Job(f"{base.name}-oracle", preset, base.scenario, base.episodes, over, base.change_points, grid)
+
+
+def _oracle(scenario: str) -> Protocol:
+    jobs = tuple(oracle_job(scenario, kind, p) for kind, ps in ORACLE_PRESETS[scenario].items() for p in ps)
+    return Protocol(
+        f"oracle-{scenario}",
+        f"Why a warm start loses: responses at told change points, {scenario} (docs/readings.md)",
+        jobs,
+        SUITE_WINDOW,
+    )
+
+
 def _suite(scenario: str, best: str | None = None) -> Protocol:
     jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
     jobs += tuple(
@@ -269,6 +303,8 @@ PROTOCOLS: dict[str, Protocol] = {
     "compile-navigation": _compiled("navigation", 60_000, 40, "Table 2"),
     "suite-navigation": _suite("navigation", BEST_MECHANISM),
     "suite-communication": _suite("communication", BEST_MECHANISM),
+    "oracle-navigation": _oracle("navigation"),
+    "oracle-communication": _oracle("communication"),
 }
 """Every reproducible target by name."""
 

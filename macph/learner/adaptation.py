@@ -1,4 +1,4 @@
-"""The arithmetic of the adaptation mechanisms (issue 25), on stacked parameters, between updates.
+"""The arithmetic of the adaptation mechanisms (docs/readings.md, "Adaptation mechanisms"), on stacked parameters, between updates.
 
 :meth:`macph.learner.learner.Learner._adapt` and :meth:`~macph.learner.learner.Learner._sample` decide when;
 these functions say what, on the layouts of :mod:`macph.learner.networks` (weight ``[G, fan_in, fan_out]``,
@@ -32,6 +32,7 @@ __all__ = [
     "STREAM_RESET",
     "STREAM_SHRINK_PERTURB",
     "STREAM_REDO",
+    "STREAM_RESPONSE",
     "event_generators",
     "shrink_perturb_",
     "zero_optimizer_state_",
@@ -49,6 +50,8 @@ STREAM_SHRINK_PERTURB = 2
 """Stream key of shrink-and-perturb's fresh networks."""
 STREAM_REDO = 3
 """Stream key of ReDo's fresh incoming weights."""
+STREAM_RESPONSE = 4
+"""Stream key of the networks drawn anew by a response to a change (:meth:`Learner.reinitialise_runs`)."""
 
 
 def event_generators(seed: int, num_runs: int, stream: int, n: int) -> list[torch.Generator]:

@@ -67,8 +67,11 @@ class GumbelExploration:
     def reset_noise(self, params: Sequence[Tensor]) -> None:
         """No episode-level state: a no-op."""
 
-    def reset_scale(self) -> None:
+    def reset_scale(self, runs: Tensor | None = None) -> None:
         """No adaptive scale (a learner reset, ``LearnerConfig.reset``): a no-op."""
+
+    def load_runs(self, sd: dict[str, Any], runs: Tensor) -> None:
+        """No per-run state (the decay clock of tanh heads' σ is shared by the runs): a no-op."""
 
     def draw_adapt_noise(self, params: Sequence[Tensor], logits_shape: tuple[int, ...]) -> list[Tensor]:
         """The random numbers one :meth:`adapt` consumes: none."""
@@ -153,10 +156,21 @@ class ParamNoiseExploration:
         self._perturb_into(params, self.perturbed)
 
     @torch.no_grad()
-    def reset_scale(self) -> None:
-        """σ back to σ_0 in place (a learner reset, ``LearnerConfig.reset``: a fresh learner's noise scale);
-        the behaviour perturbation is redrawn at the next episode start, from the reset actor."""
-        self.sigma.copy_(self._sigma0)
+    def reset_scale(self, runs: Tensor | None = None) -> None:
+        """σ back to σ_0 in place (a learner reset, ``LearnerConfig.reset``: a fresh learner's noise scale), for
+        every run or the runs ``runs`` (bool ``[R]``); the behaviour perturbation is redrawn at the next episode
+        start, from the reset actor."""
+        if runs is None:
+            self.sigma.copy_(self._sigma0)
+        else:
+            self.sigma[runs] = self._sigma0[runs]
+
+    @torch.no_grad()
+    def load_runs(self, sd: dict[str, Any], runs: Tensor) -> None:
+        """The runs ``runs`` (bool ``[R]``) of :meth:`state_dict` ``sd`` back: σ and the last distance (the
+        behaviour perturbation is redrawn at the next episode start)."""
+        self.sigma[runs] = sd["sigma"].to(self.sigma.device)[runs]
+        self.last_distance[runs] = sd["last_distance"].to(self.sigma.device)[runs]
 
     @torch.no_grad()
     def act(self, params: Sequence[Tensor], obs: Tensor) -> Tensor:

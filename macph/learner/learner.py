@@ -69,6 +69,7 @@ from macph.learner.actions import action_layout, head_kinds, smooth_target, to_a
 from macph.learner.adaptation import (
     STREAM_REDO,
     STREAM_RESET,
+    STREAM_RESPONSE,
     STREAM_SHRINK_PERTURB,
     dormant_fraction,
     dormant_units,
@@ -85,6 +86,7 @@ from macph.learner.config import LearnerConfig
 from macph.learner.exploration import ParamNoiseExploration, make_exploration
 from macph.learner.losses import critic_loss
 from macph.learner.networks import derived_seed, init_mlp, layer_sizes, mlp_forward, run_generators
+from macph.learner.per_run import OWN_STEPS, fresh_adam_rows_, group_rows, put_rows, take_rows
 from macph.spec import EnvSpec
 
 __all__ = [
@@ -104,11 +106,17 @@ class SamplingBuffer(Protocol):
 
     def sample(self, batch_size: int, beta: float) -> Batch: ...
 
-    def update_priorities(self, indices: Any, td_abs: Any) -> None: ...
+    def update_priorities(self, indices: Any, td_abs: Any, runs: Any = None) -> None: ...
 
 
 Policy = Callable[[Tensor], Tensor]
 """Maps actor-layout observations ``[R·N, rows, obs_dim]`` to actions ``[R·N, rows, act_dim]``."""
+
+
+_NETWORKS = ("actor", "critic", "actor_target", "critic_target")
+"""The learner's four stacked networks, in the order :meth:`Learner._init_networks` draws them."""
+_MOMENTS = ("exp_avg", "exp_avg_sq")
+"""Adam's per-element state (its step count is one per tensor, shared by the runs)."""
 
 
 def _own(x: Tensor) -> Tensor:
@@ -395,6 +403,12 @@ class Learner:
         self._last_actor_loss = torch.zeros(self.R, self.N, device=self.device)
         self._ere_window: int | None = None
         """ERE's window c_k of the latest batch (None without ERE)."""
+        self._own_steps = {
+            "actor": torch.full((self.R,), -1, dtype=torch.int64),
+            "critic": torch.full((self.R,), -1, dtype=torch.int64),
+        }
+        """Per run, the Adam steps taken since its network was drawn anew (:meth:`reinitialise_runs`), or -1: the
+        run steps with the shared count (:mod:`macph.learner.per_run`)."""
 
     def _init_networks(self, gens: Sequence[torch.Generator]) -> tuple[list[Tensor], ...]:
         """Actors, critics, target actors and target critics as a fresh learner draws them: in that order from
@@ -590,7 +604,7 @@ class Learner:
 
     # ------------------------------------------------------------------ the update
 
-    def update(self, buffer: SamplingBuffer, beta: float = 0.4) -> dict[str, Tensor]:
+    def update(self, buffer: SamplingBuffer, beta: float = 0.4, skip: np.ndarray | None = None) -> dict[str, Tensor]:
         """One update of every agent of every run (critic, then actor and targets, then priorities).
 
         Returns per-run ``[R]`` or per-run-agent ``[R, N]`` tensors: ``critic_loss`` (mean over twin
@@ -600,16 +614,30 @@ class Learner:
         adaptation) and ``apsn_distance``, and ``finite`` ``[R]`` (False once any loss or parameter of the
         run is non-finite); with ERE ``ere_window`` ``[R]`` (the batch's window c_k), and at ReDo's checks and
         measurements ``dormant_actor`` / ``dormant_critic`` ``[R, L]`` (:meth:`_adapt`).
+
+        ``skip`` (bool ``[R]``, optional): runs this update leaves exactly as they were (networks, targets, Adam,
+        exploration state, priorities); their statistics are reported finite. A run waiting for its data after a
+        response to a change (:mod:`macph.adapt`) is skipped; the others are updated as without ``skip``.
         """
         threads = self.cfg.update_threads
         before = torch.get_num_threads()
         if not threads or threads == before:
-            return self._update(buffer, beta)
+            return self._update_skipping(buffer, beta, skip)
         torch.set_num_threads(threads)
         try:
-            return self._update(buffer, beta)
+            return self._update_skipping(buffer, beta, skip)
         finally:
             torch.set_num_threads(before)
+
+    def _update_skipping(self, buffer: SamplingBuffer, beta: float, skip: np.ndarray | None) -> dict[str, Tensor]:
+        if skip is None or not bool(np.any(skip)):
+            return self._update(buffer, beta, None)
+        runs = torch.as_tensor(np.asarray(skip, dtype=bool), device=self.device)
+        kept = self.save_runs()
+        stats = self._update(buffer, beta, runs)
+        self.load_runs(kept, runs)
+        stats["finite"] = stats["finite"] | runs
+        return stats
 
     def _critic_loss(
         self,
@@ -656,7 +684,7 @@ class Learner:
             return None
         return self.exploration.distance(actor, own_obs, logits, noise)
 
-    def _update(self, buffer: SamplingBuffer, beta: float) -> dict[str, Tensor]:
+    def _update(self, buffer: SamplingBuffer, beta: float, skip: Tensor | None) -> dict[str, Tensor]:
         cfg, R, N, L = self.cfg, self.R, self.N, self.L
         groups = getattr(buffer, "groups", N)
         if groups != L:
@@ -679,13 +707,13 @@ class Learner:
         # --- critic (Eq. 9 / Eq. 16); the loss is summed over networks: each gets exactly its own gradient
         _, lcd, td, q_mean, y_mean = fns.critic.step(self.critic, self.critic, b, target_noise)
         clip_grad_norm_per_group_(self.critic, cfg.grad_clip)
-        self.opt_critic.step()
+        self._step(self.opt_critic, self.critic, "critic", self.C, skip)
 
         # --- actor every policy_delay-th update (policy gradient Eq. 17 through the Gumbel sample)
         if actor_u is not None:
             _, la, d = fns.actor.step(self.actor, self.actor, self.critic, b, actor_u, explore_noise)
             clip_grad_norm_per_group_(self.actor, cfg.grad_clip)
-            self.opt_actor.step()
+            self._step(self.opt_actor, self.actor, "actor", 1, skip)
             self._soft_update()
             self._last_actor_loss = la
             self.n_actor_updates += 1
@@ -701,7 +729,11 @@ class Learner:
         # A diverged run must not stop the others: its non-finite |δ| become priority 0 (+ε in
         # the buffer); the run is reported through ``finite`` and stopped by the training loop.
         zero = torch.zeros((), device=self.device)
-        buffer.update_priorities(b.indices, torch.where(torch.isfinite(td_abs), td_abs, zero))  # to host in the buffer
+        td_abs = torch.where(torch.isfinite(td_abs), td_abs, zero)
+        if skip is None:
+            buffer.update_priorities(b.indices, td_abs)  # to host in the buffer
+        else:  # a skipped run's priorities stay as they were
+            buffer.update_priorities(b.indices, td_abs, runs=(~skip).cpu().numpy())
         self.n_updates += 1
 
         stats.update(
@@ -800,6 +832,88 @@ class Learner:
         recycle_(self.actor, self.opt_actor, dead_actor, fresh_actor)
         recycle_(self.critic, self.opt_critic, dead_critic, fresh_critic)
 
+    # ------------------------------------------------------------------ per-run responses (macph.adapt)
+
+    def _step(self, opt: torch.optim.Optimizer, params: list[Tensor], name: str, C: int, skip: Tensor | None) -> None:
+        """``opt.step()``; runs counting their own Adam steps (after :meth:`reinitialise_runs`) then take a fresh
+        Adam's step instead (:func:`~macph.learner.per_run.fresh_adam_rows_`). Without such runs: ``opt.step()``."""
+        own = self._own_steps[name]
+        if not bool((own >= 0).any()):
+            opt.step()
+            return
+        tracked = own >= 0
+        if skip is not None:
+            tracked &= ~skip.cpu()
+        rows = group_rows(tracked.to(self.device), self.L, C)
+        before = take_rows(params, rows)
+        opt.step()
+        if bool(tracked.any()):
+            k = group_rows(own + 1, self.L, C)[rows.cpu()]
+            fresh_adam_rows_(opt, params, rows, before, k.to(self.device))
+            own[tracked] += 1
+            own[own >= OWN_STEPS] = -1  # its corrections are the shared ones now
+
+    @torch.no_grad()
+    def save_runs(self) -> dict[str, Any]:
+        """A copy of every run's learning state (networks, targets, Adam moments and own step counts, the
+        exploration state, the latest actor loss) that :meth:`load_runs` puts back for chosen runs."""
+        nets = {n: [p.detach().clone() for p in getattr(self, n)] for n in _NETWORKS}
+        moments = {}
+        for name, opt, params in (("actor", self.opt_actor, self.actor), ("critic", self.opt_critic, self.critic)):
+            moments[name] = [
+                {k: opt.state[p][k].clone() for k in _MOMENTS} if p in opt.state else None for p in params
+            ]
+        return {
+            "nets": nets,
+            "moments": moments,
+            "own_steps": {k: v.clone() for k, v in self._own_steps.items()},
+            "exploration": copy.deepcopy(self.exploration.state_dict()),
+            "last_actor_loss": self._last_actor_loss.clone(),
+        }
+
+    @torch.no_grad()
+    def load_runs(self, saved: dict[str, Any], runs: Tensor, parts: Sequence[str] = ("actor", "critic")) -> None:
+        """Put the runs ``runs`` (bool ``[R]``) of ``saved`` (:meth:`save_runs`) back, for the networks ``parts``
+        (with their targets and Adam); the exploration state and actor loss go back with the actor."""
+        runs = runs.to(self.device)
+        for part in parts:
+            C = self.C if part == "critic" else 1
+            rows = group_rows(runs, self.L, C)
+            for n in (part, f"{part}_target"):
+                put_rows(getattr(self, n), rows, [t[rows] for t in saved["nets"][n]])
+            opt = self.opt_critic if part == "critic" else self.opt_actor
+            for p, m in zip(getattr(self, part), saved["moments"][part], strict=True):
+                if p not in opt.state:
+                    continue
+                for k in _MOMENTS:
+                    opt.state[p][k][rows] = 0.0 if m is None else m[k][rows]
+            cpu_runs = runs.cpu()
+            self._own_steps[part][cpu_runs] = saved["own_steps"][part][cpu_runs]
+        if "actor" in parts:
+            self.exploration.load_runs(saved["exploration"], runs)
+            self._last_actor_loss[runs] = saved["last_actor_loss"][runs]
+
+    @torch.no_grad()
+    def reinitialise_runs(self, runs: Tensor, parts: Sequence[str], event: int) -> None:
+        """Draw the networks ``parts`` (``actor``, ``critic``; each with its target) of the runs ``runs`` (bool
+        ``[R]``) anew, as a fresh learner would, from run r's generator for the response ``event`` (its own stream,
+        so the draw depends only on the run's seed and the event), with a fresh Adam for them: zero moments and
+        an own step count from 0 (:mod:`macph.learner.per_run`). Other runs and networks are untouched."""
+        fresh = self._init_networks(event_generators(self.seed, self.R, STREAM_RESPONSE, event))
+        new = dict(zip(_NETWORKS, fresh, strict=True))
+        runs = runs.to(self.device)
+        for part in parts:
+            C = self.C if part == "critic" else 1
+            rows = group_rows(runs, self.L, C)
+            for n in (part, f"{part}_target"):
+                put_rows(getattr(self, n), rows, [t[rows] for t in new[n]])
+            opt = self.opt_critic if part == "critic" else self.opt_actor
+            for p in getattr(self, part):
+                for k in _MOMENTS:
+                    if p in opt.state:
+                        opt.state[p][k][rows] = 0.0
+            self._own_steps[part][runs.cpu()] = 0
+
     # ------------------------------------------------------------------ checkpoints
 
     def _meta(self) -> dict[str, Any]:
@@ -830,6 +944,7 @@ class Learner:
             "generator": self.gen.get_state(),
             # the adaptation mechanisms' fresh draws come from (seed, run, event, n_updates): nothing else to save
             "seed": self.seed,
+            "own_steps": {k: v.clone() for k, v in self._own_steps.items()},
         }
 
     @torch.no_grad()
@@ -851,6 +966,8 @@ class Learner:
         self.n_actor_updates = int(sd["n_actor_updates"])
         self.seed = int(sd.get("seed", self.seed))  # checkpoints before the adaptation mechanisms: the constructor's
         self._last_actor_loss = sd["last_actor_loss"].to(self.device).clone()
+        for k, v in sd.get("own_steps", {}).items():  # checkpoints before the responses: every run shared
+            self._own_steps[k].copy_(v)
         try:
             self.gen.set_state(sd["generator"])
         except RuntimeError:  # a checkpoint written on another kind of device: its stream does not carry over

@@ -14,6 +14,7 @@ from typing import Any, Literal, get_type_hints
 
 import yaml
 
+from macph.adapt.config import AdaptConfig
 from macph.buffers.config import PER_RUN_FIELDS
 from macph.configs import (
     ITEMS,
@@ -36,6 +37,7 @@ from macph.envs.schedule import (
 from macph.envs.vec_env import SCENARIO_NAMES as SCENARIOS  # noqa: E402 - scenario names: one definition, in envs
 from macph.learner import PRESETS, LearnerConfig, make_preset
 from macph.learner.presets import preset_of, switches
+from macph.spec import episode_length_refusal
 
 ORIGINAL_EPISODE_LENGTH = 25
 """MPE's episode length in the original code, whose learning starts after batch_size·25 env steps."""
@@ -107,6 +109,9 @@ class TrainConfig:
     """Write TensorBoard event files (losses, APSN sigma, priority statistics, returns)."""
     learner: LearnerConfig = field(default_factory=lambda: make_preset("macph"))
     """The learner's switches and hyperparameters (resolved from the preset plus overrides)."""
+    adapt: AdaptConfig = field(default_factory=AdaptConfig)
+    """Responses to a change of the world (resets, replay, warm-up, exploration, a library of worlds' learners) and
+    their trigger; the default never responds (docs/readings.md, "Responses to a change")."""
 
     def __post_init__(self) -> None:
         self._check_external()
@@ -128,6 +133,8 @@ class TrainConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if (too_long := episode_length_refusal(self.episode_length)) is not None:
+            raise ConfigError(too_long)
         if self.n_agents < 1:
             raise ConfigError(f"n_agents must be >= 1, got {self.n_agents}")
         if self.greedy_eval_episodes < 0:
@@ -169,6 +176,7 @@ class TrainConfig:
                 f"({self.learner.batch_size}): a batch is drawn from what the buffer holds"
             )
         self._check_per_run()
+        self._check_adapt()
         self._check_label()
         if not isinstance(self.device, str) or not DEVICE_PATTERN.fullmatch(self.device):
             raise ConfigError(f"device must be cpu, cuda, cuda:<index> or mps, got {self.device!r}")
@@ -377,6 +385,14 @@ class TrainConfig:
         """The scenario without its ``-ns`` suffix."""
         return self.scenario.removesuffix("-ns")
 
+    def _check_adapt(self) -> None:
+        """``adapt.trigger=oracle`` needs change points to be told."""
+        if self.adapt.trigger == "oracle" and not self.resolved_change_points:
+            raise ConfigError(
+                "adapt.trigger=oracle responds at the schedule's change points, and this training has none "
+                "(a -ns scenario, or env with env_phases / env_change, gives them)"
+            )
+
     @property
     def resolved_change_points(self) -> tuple[int, ...]:
         """Change points actually used (empty for standard scenarios)."""
@@ -506,6 +522,8 @@ def training_identity(cfg: TrainConfig) -> dict:
     for name in ("phases", "env_phases", "env_change"):  # and what they were before phases existed
         if data.get(name) is None:
             data.pop(name, None)
+    if data.get("adapt") == to_dict(AdaptConfig()):  # never responds: the identity of before the responses
+        data.pop("adapt", None)
     learner = data["learner"]
     learner.pop("update_threads", None)
     learner.pop("compile", None)

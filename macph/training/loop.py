@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from macph.adapt import make_hook
 from macph.buffers import make_buffer
 from macph.configs import ConfigError
 from macph.envs import make_vec_env
@@ -190,6 +191,8 @@ class Trainer:
         self.buffer = make_buffer(
             cfg.learner.replay, cfg.runs, spec.n_agents, spec.obs_dim, spec.act_dim, seed=cfg.seed, groups=groups
         )
+        self.adapt = make_hook(cfg, self.learner, self.buffer, self.log)
+        """The responses to a change (``cfg.adapt``), or None when it never responds."""
         self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
         try:  # a training that cannot start gives its lock back at once (not when it is garbage)
             self._set_up(self.dir.claim(resume, overwrite))
@@ -237,7 +240,8 @@ class Trainer:
 
     def checkpoint(self) -> None:
         """Write the whole training state atomically, then the records that mirror it."""
-        self.dir.save({**payload(self), "agent_returns": self.agent_returns[:, : self.state.episode].copy()})
+        adapt = None if self.adapt is None else self.adapt.state_dict()
+        self.dir.save({**payload(self), "agent_returns": self.agent_returns[:, : self.state.episode].copy(), "adapt": adapt})
         self.dir.write_returns(*recorded(self))
         self._write_meta(RUNNING)
 
@@ -249,6 +253,8 @@ class Trainer:
         per_agent = saved.get("agent_returns", self.agent_returns[:, :0])  # older checkpoints lack it: NaN
         self.agent_returns[:, : per_agent.shape[1]] = per_agent
         self.failures.failed, self.logger.pending = got.failed, got.pending
+        if self.adapt is not None:
+            self.adapt.load_state_dict(saved.get("adapt"))
         if not self.readonly:  # the evaluation log after the checkpoint is rebuilt from the restored returns
             self.logger.rewrite(self.returns, self.state.episode, self.agent_returns)
         left = self.state.episode < self.cfg.episodes  # a finished run resumed trains nothing: not inexact
@@ -335,6 +341,8 @@ class Trainer:
         ep = self.state.episode
         ep_ret, agent_ret = np.zeros(R, dtype=np.float64), np.zeros((R, N), dtype=np.float64)
         t0 = clock()
+        if self.adapt is not None:  # a response to a change, before the world enters the episode
+            self.adapt.on_episode(ep, self.state.steps, self.state.adapt_events)
         obs = env.reset(ep)
         learner.reset_noise()
         t1 = clock()
@@ -362,8 +370,9 @@ class Trainer:
             if self.state.steps % cfg.update_every == 0 and len(buffer) >= cfg.learning_start_transitions:
                 # PER's β, annealed linearly from beta0 to 1 over the training's steps
                 beta = cfg.learner.replay.beta_at(self.state.steps / max(1, cfg.total_steps))
-                for _ in range(cfg.updates_per_round):
-                    stats = learner.update(buffer, beta)
+                skip = None if self.adapt is None else self.adapt.skip(self.state.steps)
+                for _ in range(cfg.updates_per_round if skip is None or not skip.all() else 0):
+                    stats = learner.update(buffer, beta, skip)
                     self.state.updates += 1
                     self.failures.check_update(stats, self.state.where())
                     self.logger.collect(stats)

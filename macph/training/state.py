@@ -17,6 +17,8 @@ import numpy as np
 from macph.configs import to_dict
 from macph.envs.external import ExternalVecEnv
 from macph.envs.vec_env import WorldState
+from macph.provenance import code_revision
+from macph.rundir import has_checkpoint
 
 __all__ = [
     "STOP_SIGNALS",
@@ -29,6 +31,7 @@ __all__ = [
     "progress",
     "restore",
     "signal_name",
+    "stopped_again_message",
 ]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -53,6 +56,18 @@ def signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
+def stopped_again_message(signum: int, out: Any) -> str:
+    """The line a second stop signal ends a training with: the last complete checkpoint is kept, or, before the
+    first one, there is none (``macph train --resume`` then starts the run again from scratch)."""
+    again = f"interrupted again ({signal_name(signum)}): stopped at once"
+    if has_checkpoint(out):
+        return f"{again}, keeping the last complete checkpoint. Continue with: macph train --resume {out}"
+    return (
+        f"{again}, before the first checkpoint: there is none to resume from, so the training is lost; "
+        f"macph train --resume {out} starts it again from scratch"
+    )
+
+
 _last_signal: list[int] = []
 
 
@@ -75,6 +90,13 @@ class LoopState:
     inexact_resumes: list[int] = field(default_factory=list)
     """Episodes at which the training resumed from a checkpoint without replay buffers (``save_buffers``
     off): the buffers restarted empty, so the run differs from an uninterrupted one (``meta.json`` shows it)."""
+    adapt_events: list[dict] = field(default_factory=list)
+    """The responses to a change so far (``TrainConfig.adapt``, :mod:`macph.adapt.hook`): per event its episode,
+    the world that began, the runs restored from the library and each run's responses."""
+    revisions: list[dict] = field(default_factory=list)
+    """Resumes under another code revision than the checkpoint was written under: ``{"episode", "from",
+    "to"}`` each, ``from``/``to`` the commits (:func:`macph.provenance.revision_id`; ``from`` None: a checkpoint
+    written before the revision was recorded). ``meta.json`` shows them (:attr:`RunRecord.code_revisions`)."""
 
     def where(self) -> str:
         """The moment, for messages: ``step S (episode E, update U)``."""
@@ -83,10 +105,12 @@ class LoopState:
 
 def payload(trainer: Any) -> dict[str, Any]:
     """The checkpoint payload of a :class:`~macph.training.loop.Trainer`: config, counters, learner, world,
-    replay (with ``save_buffers``), returns so far, stopped runs and the pending update statistics."""
+    replay (with ``save_buffers``), returns so far, stopped runs, the pending update statistics and the code
+    revision it was written under (:func:`macph.provenance.code_revision`)."""
     env = trainer.env
     return {
         "config": to_dict(trainer.cfg),
+        "code": dict(code_revision()),
         "loop": vars(trainer.state).copy(),
         "learner": trainer.learner.state_dict(),
         # a third-party env is rebuilt from the config (it may not pickle; episodes start with a seeded reset)
