@@ -19,6 +19,7 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
+from macph.experiments.oracle_claims import oracle_section
 from macph.experiments.protocols import FRESH, MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
 from macph.metrics.adaptation import ChangeMetrics, post_change_auc, terminal_window
@@ -105,8 +106,8 @@ def _iv(x: np.ndarray | None) -> Interval | None:
 
 def _metrics_table(cells: list[Cell]) -> list[str]:
     lines = [
-        "| method | AUC, change 1 | recovery, change 1 (recovered) | drop, change 1 | AUC, change 2 | recovery, change 2 "
-        "(recovered) | recovery, change 2, to the stage-1 level (recovered) | dynamic regret | stage 1 / 2 / 3 level "
+        "| method | AUC, change 1 | recovered, change 1 | drop, change 1 | AUC, change 2 | recovered, change 2 "
+        "| recovered, change 2, to the stage-1 level | dynamic regret | stage 1 / 2 / 3 level "
         "| runs |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -120,10 +121,10 @@ def _metrics_table(cells: list[Cell]) -> list[str]:
             if ch is None:
                 row += ["-", "-", "-"]
                 continue
-            row += [_vci(ch.auc), f"{_vci(ch.recovery.time, 0)} ({ch.recovery.recovered}/{ch.recovery.runs})"]
+            row += [_vci(ch.auc), ch.recovery.text()]
             if k == 1:
                 h = ch.recovery_home
-                row.append("-" if h is None else f"{_vci(h.time, 0)} ({h.recovered}/{h.runs})")
+                row.append("-" if h is None else h.text())
             if k == 0:
                 row.append(
                     _vci(ch.drop)
@@ -163,21 +164,38 @@ def _verdict_word(cmp: Comparison, lower_better: bool = False) -> str:
 def _verdict_table(cells: list[Cell], root: Path) -> list[str]:
     base = next((c for c in cells if c.label == BASELINE), None)
     lines = [
-        "| method | AUC − MADDPG's, change 1 [95% CI] | Welch p | verdict | recovery − MADDPG's (episodes) [95% CI] | "
-        "command |",
-        "|---|---|---|---|---|---|",
+        "| method | AUC − MADDPG's, change 1 [95% CI] | Welch p | verdict | level after the changed phase − MADDPG's "
+        "[95% CI] | verdict | recovered, change 1: this / MADDPG | command |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    recov = dict((id(c), cmp) for c, cmp in _against(cells, "recovery"))
     for c, cmp in _against(cells):
         if cmp is None or base is None:
-            lines.append(f"| {c.name} | - | - | not run yet | - | `{c.command}` |")
+            lines.append(f"| {c.name} | - | - | not run yet | - | - | - | `{c.command}` |")
             continue
-        r = recov.get(id(c))
+        lvl = _level_against(c, base)
+        rc = (
+            "-"
+            if not (c.metrics and base.metrics)
+            else (f"{c.metrics.changes[0].recovery.text()} / {base.metrics.changes[0].recovery.text()}")
+        )
         lines.append(
             f"| {c.name} | {_vci(cmp.difference)} | {cmp.p_value:.3g} | {_verdict_word(cmp)} | "
-            f"{'-' if r is None else _vci(r.difference, 0)} | `macph compare {c.path} {base.path}` |"
+            f"{'-' if lvl is None else _vci(lvl.difference, 1)} | {'-' if lvl is None else _verdict_word(lvl)} | "
+            f"{rc} | `macph compare {c.path} {base.path}` |"
         )
     return lines
+
+
+def _level_against(c: Cell, base: Cell) -> Comparison | None:
+    """The level over the changed phase's last 10 % of ``c`` against ``base``'s (Continual World's end-of-task
+    level, the co-primary beside the AUC)."""
+    mc, mb = _first_change(c), _first_change(base)
+    if mc is None or mb is None or c.record is None or base.record is None:
+        return None
+    length = mc.phase_end - mc.change
+    a = _end_level(_finite_runs(c.record), mc.phase_end, length)
+    b = _end_level(_finite_runs(base.record), mb.phase_end, length)
+    return compare(a, b) if a.size >= 2 and b.size >= 2 else None
 
 
 def _best(cells: list[Cell]) -> tuple[Cell | None, str]:
@@ -339,6 +357,7 @@ def render_adaptation(root: str | Path) -> str:
         lines.append(f"- no: the best differs between cells ({', '.join(sorted(set(b for b in bests if b)))})")
     lines += ["", *_best_mechanism(cells), ""]
     lines += _fresh_section(cells, _cells(root, fresh=True))
+    lines += oracle_section(root)
     return "\n".join(lines)
 
 

@@ -565,10 +565,22 @@ class RecoverySummary:
     """Runs that recovered."""
     runs: int
     """Runs in all."""
+    median: float | None = None
+    """The Kaplan–Meier median recovery time: with every censored run censored at the same ``L + 1``, the sample
+    median of the times when more than half of the runs recovered; None otherwise (not reached)."""
 
     @property
     def recovered_fraction(self) -> float:
         return self.recovered / self.runs
+
+    def text(self) -> str:
+        """What a table shows, the censored times never averaged: ``none recovered (0/5)``, ``2/5 (median not
+        reached)``, ``4/5, median 3,410``."""
+        if self.recovered == 0:
+            return f"none recovered (0/{self.runs})"
+        if self.median is None:
+            return f"{self.recovered}/{self.runs} (median not reached)"
+        return f"{self.recovered}/{self.runs}, median {self.median:,.0f}"
 
     def __str__(self) -> str:
         return f"{self.time} ({self.recovered}/{self.runs} recovered)"
@@ -586,7 +598,9 @@ def summarize_recovery(
     t = np.asarray(times)
     if rec.dtype != np.bool_ or rec.ndim != 1 or rec.shape != t.shape:
         raise ValueError(f"recovered must be a bool [R] array matching times {t.shape}, got {rec.dtype} {rec.shape}")
-    return RecoverySummary(time=summarize(t, statistic, reps, seed), recovered=int(rec.sum()), runs=int(rec.size))
+    got = int(rec.sum())
+    median = float(np.median(t)) if 2 * got > rec.size else None  # censored runs all at L + 1, above every time
+    return RecoverySummary(time=summarize(t, statistic, reps, seed), recovered=got, runs=int(rec.size), median=median)
 
 
 @dataclass(frozen=True)
