@@ -1,4 +1,5 @@
-"""BenchMARL's MADDPG and macph's on the very same VMAS task (issue 27, item 4): learning and time per 100k frames.
+"""BenchMARL's MADDPG and macph's on the very same VMAS task: learning and time per 100k frames (docs/speed.md,
+"BenchMARL's MADDPG and macph's on the same VMAS task").
 
 One command per side, the same task (VMAS ``simple_spread``, 3 agents, ``max_steps`` 100, BenchMARL's
 ``conf/task/vmas/simple_spread.yaml``), the same frames, seeds 0..runs-1; each side writes one JSON of per-run

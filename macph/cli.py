@@ -321,6 +321,17 @@ def compare(
         text = format_comparison(name_a, name_b, compare_scores(a, b, reps))
     except _user_errors() as exc:
         _fail(exc)
+    try:  # pooled sides: every directory's code revisions, not only the first's
+        from macph.experiments.compare import revision_note
+        from macph.experiments.records import load_record
+
+        recs_a = [rec_a] if not also_a else [load_record(p) for p in (run_a, *also_a)]
+        recs_b = [rec_b] if not also_b else [load_record(p) for p in (run_b, *also_b)]
+        note = revision_note(str(run_a), recs_a, str(run_b), recs_b)
+    except _user_errors() as exc:
+        _fail(exc)
+    if note is not None:
+        typer.echo(note, err=True)
     for path, rec in ((run_a, rec_a), (run_b, rec_b)):
         if rec.resumed_without_buffers:
             typer.echo(
@@ -377,6 +388,28 @@ def claims(
     typer.echo(str(path))
 
 
+def _check_study_runs(results: Path) -> None:
+    """``results`` must hold at least one run of the adaptation study's protocols (a job directory with its
+    readable record under suite-navigation/ or suite-communication/); else a report would be all "not run yet"."""
+    from macph.experiments.protocols import PROTOCOLS
+    from macph.experiments.records import load_record
+    from macph.rundir import CONFIG
+
+    names = [n for n in ("suite-navigation", "suite-communication") if n in PROTOCOLS]
+    for path in (results / n / job.name for n in names for job in PROTOCOLS[n].jobs):
+        if (path / CONFIG).is_file():
+            try:
+                load_record(path)
+                return
+            except ValueError:
+                continue
+    raise ValueError(
+        f"{results} holds no runs of the adaptation study (no job of {' or '.join(f'{n}/' for n in names)} "
+        f"there): run them first, e.g. macph reproduce suite-navigation --out {results}, or name the folder "
+        f"that holds them"
+    )
+
+
 @app.command(
     help="ADAPTATION.md: the adaptation study on the change suite, every method's metrics with 95% CIs, verdicts "
     "against MADDPG and the command behind each row."
@@ -402,6 +435,7 @@ def adaptation(
 
         if not results.is_dir():
             raise ValueError(f"{results} is not a folder of protocol runs")
+        _check_study_runs(results)
         claim_output_file(out, "--out", MARKER, overwrite, log=lambda msg: typer.echo(msg, err=True))
         path = write_adaptation(out, results)
     except _user_errors() as exc:

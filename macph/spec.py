@@ -4,6 +4,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+MAX_EPISODE_LENGTH = 100_000
+"""The longest episode a training takes (``episode_length``, or a third-party env's ``max_steps`` /
+``max_cycles``): the loop acts on a stop signal and writes checkpoints only between episodes."""
+
+
+def episode_length_refusal(value: int, what: str = "episode_length") -> str | None:
+    """Why ``value`` cannot be an episode's length (None: it can): above :data:`MAX_EPISODE_LENGTH`."""
+    if value <= MAX_EPISODE_LENGTH:
+        return None
+    return (
+        f"{what}={value:,} is above the limit of {MAX_EPISODE_LENGTH:,} steps per episode: a training checkpoints "
+        f"and acts on Ctrl-C or SIGTERM only between episodes, so one episode that long would hold both off for "
+        f"hours; use a shorter episode (its time limit) instead"
+    )
+
 
 @dataclass(frozen=True)
 class EnvSpec:

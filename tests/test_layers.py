@@ -1,4 +1,4 @@
-"""Imports run strictly downward: cli → experiments → training → {learner, envs} → {buffers, metrics, ...}."""
+"""Imports run strictly downward: cli → experiments → training → {learner, envs, adapt} → {buffers, metrics, ...}."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ RANK = {
     "training": 2,
     "learner": 1,
     "envs": 1,
+    "adapt": 1,
     "buffers": 0,
     "metrics": 0,
     "spec": 0,

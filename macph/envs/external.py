@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from ..configs import ConfigError
-from ..spec import EnvSpec
+from ..spec import EnvSpec, episode_length_refusal
 
 __all__ = [
     "EXTERNAL",
@@ -211,7 +211,13 @@ def probe(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[int | 
 
 def default_episode_length(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> int:
     """The episode length of a config that names ``env`` but no ``episode_length``: the env's own limit
-    (:func:`episode_limit`); an env without one must be given ``episode_length``."""
+    (:func:`episode_limit`); an env without one must be given ``episode_length``. A limit given in
+    ``env_kwargs`` above :data:`~macph.spec.MAX_EPISODE_LENGTH` is refused before the env is built."""
+    for name in EPISODE_LIMIT_ATTRIBUTES:
+        given = (env_kwargs or {}).get(name)
+        if isinstance(given, (int, np.integer)) and not isinstance(given, bool):
+            if (too_long := episode_length_refusal(int(given), f"env_kwargs.{name}")) is not None:
+                raise ConfigError(too_long)
     limit = probe(ref, env_kwargs)[0]
     if limit is None:
         raise ConfigError(
@@ -483,6 +489,8 @@ class ExternalVecEnv:
                 )
         if isinstance(episode_length, bool) or int(episode_length) < 1:
             raise ConfigError(f"episode_length must be an integer >= 1, got {episode_length!r}")
+        if (too_long := episode_length_refusal(int(episode_length))) is not None:
+            raise ConfigError(too_long)
         self.env_limit = episode_limit(first)
         N = len(self.agents)
         od = max(s.obs_size for s in self.spaces)

@@ -5,7 +5,8 @@ mean (the last M evaluation points of ``eval_every`` episodes; M = 40 navigation
 standard scenarios, each stage's window mean (the last M·eval_every episodes of the stage) for the
 non-stationary ones. ``macph compare DIR_A DIR_B`` prints, per score, both means with their 95 % CIs,
 the difference with its CI, Welch's p and the verdict of the claim "A above B" (higher return is
-better; :mod:`macph.metrics.intervals`).
+better; :mod:`macph.metrics.intervals`). A note says when the two sides come from different code revisions
+(:func:`revision_note`), or one of them records none.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ __all__ = [
     "load_pooled_scores",
     "compare_scores",
     "format_comparison",
+    "revision_note",
 ]
 
 
@@ -148,6 +150,45 @@ def compare_scores(a: dict[str, np.ndarray], b: dict[str, np.ndarray], reps: int
             raise ValueError(f"the runs have different scores ({sorted(a)} against {sorted(b)}): not the same protocol")
         return {k: compare(a[k], b[k], reps=reps) for k in common}
     return {k: compare(a[k], b[k], reps=reps) for k in a}
+
+
+def _revisions(recs: Sequence[RunRecord]) -> tuple[str | None, ...] | None:
+    """The code revisions of one side's records, in order and once each; None when one records none."""
+    out: list[str | None] = []
+    for rec in recs:
+        revs = rec.code_revisions
+        if not revs:
+            return None
+        out += [r for r in revs if r not in out]
+    return tuple(out)
+
+
+def _short(rev: str | None) -> str:
+    if rev is None:
+        return "unrecorded"
+    return rev[:10] if len(rev) == 40 and all(c in "0123456789abcdef" for c in rev) else rev
+
+
+def revision_note(name_a: str, recs_a: Sequence[RunRecord], name_b: str, recs_b: Sequence[RunRecord]) -> str | None:
+    """One line when the two sides' runs come from different code revisions (or a side records none, being
+    written before macph recorded it): a difference may then be the code's, not the configurations'. None when
+    both were trained under the same one commit (or the same version outside a checkout)."""
+    a, b = _revisions(recs_a), _revisions(recs_b)
+    if a is None or b is None:
+        which = "neither run records" if a is None and b is None else f"{name_a if a is None else name_b} records"
+        return (
+            f"note: {which} the code revision it was trained under (written before macph recorded it), so the "
+            f"two may come from different code"
+        )
+    if a == b and len(a) == 1 and a[0] is not None:
+        return None
+    show = lambda revs: " then ".join(_short(r) for r in revs)  # noqa: E731
+    if a == b:
+        return f"note: both runs were trained across several code revisions ({show(a)}), resumed under new code"
+    return (
+        f"note: the runs come from different code revisions (A: {show(a)}; B: {show(b)}): a difference may be "
+        f"the code's as well as the configurations'"
+    )
 
 
 def format_comparison(name_a: str, name_b: str, result: dict[str, Comparison]) -> str:

@@ -47,7 +47,10 @@ A run directory (one configuration trained for R runs in lockstep) holds:
     Free-form JSON object (versions, wall time, host, ...). The report reads ``agent_names`` (a list of
     N names, the order of ``agent_returns.npy``'s last axis; else ``external_env.agents[*].name``, else
     ``agent_0 ..``): agents whose names share the part before the last ``_`` are a team
-    (:mod:`macph.metrics.teams`), and a run with more than one team gets a per-team table.
+    (:mod:`macph.metrics.teams`), and a run with more than one team gets a per-team table. The code behind
+    the run: ``environment.code`` (``{version, commit, dirty}``, :func:`macph.provenance.code_revision`, of the
+    last process that wrote the record) and ``revisions`` (``[{episode, from, to}]``: resumes under another
+    commit); records written before either lack them (:attr:`RunRecord.code_revisions`).
 """
 
 from __future__ import annotations
@@ -84,6 +87,7 @@ __all__ = [
 
 from macph.buffers.config import PER_RUN_FIELDS  # noqa: E402 - fields that may hold one value per run
 from macph.metrics.teams import default_agent_names  # noqa: E402
+from macph.provenance import revision_id  # noqa: E402
 from macph.rundir import AGENT_RETURNS as AGENT_RETURNS_FILE  # noqa: E402
 from macph.rundir import CONFIG as CONFIG_FILE  # noqa: E402 - the run-directory format, one owner
 from macph.rundir import META as META_FILE  # noqa: E402
@@ -207,6 +211,24 @@ class RunRecord:
         # updates at steps every, 2 every, ... once at least `starts` transitions per run are stored
         expected = int(steps) // every - (starts - 1) // every
         return int(updates) < expected
+
+    @property
+    def code(self) -> Mapping[str, Any] | None:
+        """``meta.json``'s ``environment.code`` (``{version, commit, dirty}`` of the last process that wrote the
+        record), or None: a record written before the code revision was recorded."""
+        code = (self.meta.get("environment") or {}).get("code")
+        return code if isinstance(code, Mapping) else None
+
+    @property
+    def code_revisions(self) -> tuple[str | None, ...]:
+        """The code revisions the run was trained under, in order: git commits (``version X`` for a package
+        not run from a checkout): one, or more for a run resumed under other code (``meta.json``'s
+        ``revisions``; a None entry: a part trained before revisions were recorded). ``()``: unrecorded."""
+        revisions = [r for r in self.meta.get("revisions") or () if isinstance(r, Mapping)]
+        if revisions:
+            return (revisions[0].get("from"), *(r.get("to") for r in revisions))
+        now = revision_id(self.code)
+        return () if now is None else (now,)
 
     @property
     def finished_uninterrupted(self) -> bool:

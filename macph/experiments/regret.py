@@ -31,7 +31,7 @@ from macph.envs.reference import RandomPolicy, ScriptedCommunication, ScriptedNa
 from macph.envs.schedule import Phase, Schedule
 from macph.envs.suite import CHANGE_KINDS, RHO_GATE, ChangeKind
 
-__all__ = ["policy_returns", "stale_regret", "regret_table", "EVAL_SEED"]
+__all__ = ["policy_returns", "stale_regret", "regret_table", "check_run", "EVAL_SEED"]
 
 EVAL_SEED = 4_242
 """World seed of the regret evaluation: the same episodes for π_old, π_ref and π_rand."""
@@ -111,25 +111,67 @@ def regret_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def check_run(run_dir: str | Path, scenario: str) -> None:
+    """Refuse (:class:`ValueError`, one line) what cannot be the stale policy of ``scenario``: a path that is no
+    run directory, a run without a checkpoint, a third-party env's run, or a run of another scenario. Reads
+    the run's config only: nothing is built."""
+    from macph.rundir import CONFIG, has_checkpoint
+    from macph.training.config import load_config
+
+    flag, path = f"--{scenario}", Path(run_dir)
+    if not path.exists():
+        raise ValueError(f"{flag} {path} does not exist")
+    if not path.is_dir():
+        raise ValueError(f"{flag} {path} is a file, not a run directory")
+    if not (path / CONFIG).is_file():
+        raise ValueError(f"{flag} {path} holds no run (no {CONFIG}): name the run directory of a MADDPG training")
+    cfg = load_config(path / CONFIG)
+    if cfg.env is not None:
+        raise ValueError(f"{flag} {path} is a run of the third-party env {cfg.env}, not of the paper's {scenario}")
+    if cfg.base_scenario != scenario:
+        raise ValueError(f"{flag} {path} is a {cfg.base_scenario} run, not a {scenario} one")
+    if not has_checkpoint(path):
+        raise ValueError(f"{flag} {path} holds no checkpoint yet: there is no trained policy to evaluate")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command; a bad input is one line ``error: ...`` on stderr and exit status 2, nothing written."""
+    import sys
+
+    from macph.rundir import RunDirError
+    from macph.training.checkpoint import CheckpointError
+
     ap = argparse.ArgumentParser(prog="python -m macph.experiments.regret", description=__doc__.splitlines()[0])
     ap.add_argument("--navigation", help="run directory of a MADDPG training on the paper's navigation world")
     ap.add_argument("--communication", help="run directory of a MADDPG training on the paper's communication world")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--json", default="results/suite-rho/rho.json")
     a = ap.parse_args(argv)
-    rows = []
-    for scenario, run_dir in (("navigation", a.navigation), ("communication", a.communication)):
-        if run_dir is None:
-            continue
-        rows.append(stale_regret(run_dir, None, scenario, a.episodes))
-        for (sc, _), kind in CHANGE_KINDS.items():
-            if sc == scenario:
-                rows.append(stale_regret(run_dir, kind, scenario, a.episodes))
-                print(f"{scenario} {kind.name}: rho {_ci(rows[-1]['rho'])}", flush=True)
-    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-    cmd = "python -m macph.experiments.regret " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
-    Path(a.json).write_text(json.dumps({"command": cmd, "rho_gate": RHO_GATE, "rows": rows}, indent=1) + "\n")
+    runs = [(sc, d) for sc, d in (("navigation", a.navigation), ("communication", a.communication)) if d is not None]
+    try:  # every input checked before the first ρ is computed or printed
+        if not runs:
+            raise ValueError("name at least one run: --navigation RUN_DIR and/or --communication RUN_DIR")
+        if a.episodes < 1:
+            raise ValueError(f"--episodes must be at least 1, got {a.episodes}")
+        for scenario, run_dir in runs:
+            check_run(run_dir, scenario)
+        out = Path(a.json)
+        if out.is_dir():
+            raise ValueError(f"--json {out} is a folder; name the file to write")
+        rows = []
+        for scenario, run_dir in runs:
+            rows.append(stale_regret(run_dir, None, scenario, a.episodes))
+            for (sc, _), kind in CHANGE_KINDS.items():
+                if sc == scenario:
+                    rows.append(stale_regret(run_dir, kind, scenario, a.episodes))
+                    print(f"{scenario} {kind.name}: rho {_ci(rows[-1]['rho'])}", flush=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        cmd = "python -m macph.experiments.regret " + " ".join(argv if argv is not None else sys.argv[1:])
+        out.write_text(json.dumps({"command": cmd, "rho_gate": RHO_GATE, "rows": rows}, indent=1) + "\n")
+    except (ValueError, RunDirError, CheckpointError, OSError) as exc:  # ConfigError is a ValueError
+        msg = f"{exc.strerror}: {exc.filename}" if isinstance(exc, OSError) and exc.strerror else str(exc)
+        print(f"error: {' '.join(msg.split())}", file=sys.stderr)
+        return 2
     print(regret_table(rows))
     return 0
 

@@ -1,4 +1,5 @@
-"""The arithmetic of the adaptation mechanisms (docs/readings.md, "Adaptation mechanisms"), on stacked parameters, between updates.
+"""The arithmetic of the adaptation mechanisms (docs/readings.md, "Adaptation mechanisms"), on stacked parameters,
+between updates.
 
 :meth:`macph.learner.learner.Learner._adapt` and :meth:`~macph.learner.learner.Learner._sample` decide when;
 these functions say what, on the layouts of :mod:`macph.learner.networks` (weight ``[G, fan_in, fan_out]``,

@@ -17,7 +17,7 @@ Each switch is read in exactly one place:
 - ``action``       -> :func:`macph.learner.actions.head_kinds` (softmax or tanh per agent and action slot;
   ``action_noise`` is read by :class:`macph.learner.exploration.GumbelExploration`, on tanh slots only)
 
-The adaptation mechanisms of issue 25 (docs/readings.md, "Adaptation mechanisms"), all off by default:
+The adaptation mechanisms (docs/readings.md, "Adaptation mechanisms"), all off by default:
 
 - ``reset``, ``shrink_perturb``, ``redo`` -> :meth:`macph.learner.learner.Learner._adapt` (run between
   updates, after update ``n_updates``)
@@ -215,7 +215,7 @@ ACTION_HEADS = ("auto", "softmax", "tanh")
 @dataclass(frozen=True)
 class ActionNoiseConfig:
     """Gaussian action noise of a tanh head's behaviour policy (DDPG/TD3/MATD3's exploration;
-    docs/readings.md, "Continuous actions (issue 27)")."""
+    docs/readings.md, "Continuous actions")."""
 
     sigma: float = 0.1
     """σ, the std of the Gaussian added to every tanh action component, in units of its half-range
@@ -468,6 +468,12 @@ class LearnerConfig:
                 f"LearnerConfig.ere needs replay.kind='uniform', got {self.replay.kind!r}: ERE draws each batch "
                 "uniformly from a recent window, and its combination with prioritised or composite (CERB) replay "
                 "is not implemented (switch ere off, or use a uniform-replay preset such as maddpg, map, mah)"
+            )
+        if self.ere.enabled and self.ere.c_min >= self.replay.capacity:
+            raise ValueError(
+                f"LearnerConfig.ere.c_min ({self.ere.c_min:,}) must be < replay.capacity "
+                f"({self.replay.capacity:,}): every window c_k = max(N*eta^..., c_min) would then be the whole buffer, "
+                f"plain uniform replay; lower learner.ere.c_min or raise learner.replay.capacity"
             )
         if self.ere.enabled and self.ere.anneal and not self.replay.beta0 < 1:
             raise ValueError(

@@ -860,9 +860,7 @@ class Learner:
         nets = {n: [p.detach().clone() for p in getattr(self, n)] for n in _NETWORKS}
         moments = {}
         for name, opt, params in (("actor", self.opt_actor, self.actor), ("critic", self.opt_critic, self.critic)):
-            moments[name] = [
-                {k: opt.state[p][k].clone() for k in _MOMENTS} if p in opt.state else None for p in params
-            ]
+            moments[name] = [{k: opt.state[p][k].clone() for k in _MOMENTS} if p in opt.state else None for p in params]
         return {
             "nets": nets,
             "moments": moments,

@@ -107,8 +107,9 @@ SWITCH_KEYS = (
     "weight_decay.enabled",
 )
 """The learner switches that tell the algorithms apart (dotted ``LearnerConfig`` fields; the presets set nothing else).
-The last six are the adaptation mechanisms (issue 25): no preset sets them, so a preset with one of them on is a
-custom configuration under the preset's label, reported with that difference (``macph.experiments.report``)."""
+The last six are the adaptation mechanisms (docs/readings.md, "Adaptation mechanisms"): no preset sets them, so a
+preset with one of them on is a custom configuration under the preset's label, reported with that difference
+(``macph.experiments.report``)."""
 
 
 def switches(cfg: LearnerConfig | Mapping[str, Any]) -> dict[str, Any]:

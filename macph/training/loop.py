@@ -61,7 +61,16 @@ from macph.training.run_dir import (  # noqa: F401 - SEED_DERIVATION: re-exporte
     agent_names,
     recorded_episodes,
 )
-from macph.training.state import LoopState, StopNow, missing_buffers_note, payload, progress, restore, signal_name
+from macph.training.state import (
+    LoopState,
+    StopNow,
+    missing_buffers_note,
+    payload,
+    progress,
+    restore,
+    signal_name,
+    stopped_again_message,
+)
 from macph.training.summary import write_summary
 
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
@@ -241,7 +250,9 @@ class Trainer:
     def checkpoint(self) -> None:
         """Write the whole training state atomically, then the records that mirror it."""
         adapt = None if self.adapt is None else self.adapt.state_dict()
-        self.dir.save({**payload(self), "agent_returns": self.agent_returns[:, : self.state.episode].copy(), "adapt": adapt})
+        self.dir.save(
+            {**payload(self), "agent_returns": self.agent_returns[:, : self.state.episode].copy(), "adapt": adapt}
+        )
         self.dir.write_returns(*recorded(self))
         self._write_meta(RUNNING)
 
@@ -295,10 +306,7 @@ class Trainer:
                     self._episode()
                     self._after_episode(bar)
         except StopNow as exc:
-            self.log(
-                f"interrupted again ({signal_name(exc.signum)}): stopped at once, keeping the last complete "
-                f"checkpoint. Continue with: macph train --resume {self.out}"
-            )
+            self.log(stopped_again_message(exc.signum, self.out))
             exc.reported = True
             raise
         finally:

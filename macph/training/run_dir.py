@@ -23,6 +23,7 @@ from macph.configs import ConfigError, from_dict
 from macph.learner import LearnerConfig
 from macph.metrics.teams import default_agent_names
 from macph.outdir import describe, listing, move_aside
+from macph.provenance import code_revision, revision_id
 from macph.rundir import (
     AGENT_RETURNS,
     CHECKPOINT,
@@ -306,7 +307,25 @@ class RunDirectory:
         if used.name != CHECKPOINT:
             self.log(f"warning: latest checkpoint unusable; using the previous one ({used.name})")
         self._check_identity(state.get("config"), used)
+        self._note_revision(state)
         return state
+
+    def _note_revision(self, state: dict) -> None:
+        """A training that continues under another code revision than its checkpoint was written under: the
+        change joins the counters' ``revisions`` (``meta.json`` records them, as ``inexact_resumes``). A restore
+        only (eval, render) and a finished run that trains nothing more record none."""
+        loop = state.get("loop")
+        if self.readonly or not isinstance(loop, dict) or int(loop.get("episode", 0)) >= self.cfg.episodes:
+            return
+        was, now = revision_id(state.get("code")), revision_id(code_revision())
+        if was != now:
+            revisions = list(loop.get("revisions") or ())
+            revisions.append({"episode": int(loop.get("episode", 0)), "from": was, "to": now})
+            state["loop"] = {**loop, "revisions": revisions}
+            self.log(
+                f"note: resuming at episode {loop.get('episode', 0):,} under code revision {now}; the checkpoint "
+                f"was written under {was or 'an unrecorded revision'} (meta.json lists it under revisions)"
+            )
 
     def _check_identity(self, saved: dict | None, used: Path) -> None:
         """The checkpoint must hold the run the directory records (``episodes`` may have been extended)."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -214,9 +215,16 @@ def test_claims_refuses_a_file_it_did_not_write(tmp_path):
 
 def test_adaptation_refuses_a_file_it_did_not_write(tmp_path):
     from macph.experiments.adaptation_claims import MARKER
+    from macph.experiments.protocols import PROTOCOLS
+    from macph.experiments.records import write_record
 
     results = tmp_path / "results"
-    results.mkdir()
+    job = PROTOCOLS["suite-navigation"].jobs[0].name  # one run of the study: a report to write
+    write_record(
+        results / "suite-navigation" / job,
+        {"preset": "maddpg", "scenario": "navigation-ns", "runs": 1, "episodes": 4},
+        np.zeros((1, 2)),
+    )
     notes = tmp_path / "NOTES.md"
     notes.write_text("my notes, no marker")
     _one_error(runner.invoke(app, ["adaptation", str(results), "--out", str(notes)]), "NOTES.md", "marker")

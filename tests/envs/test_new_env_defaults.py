@@ -1,6 +1,6 @@
-"""Defaults that fit an env that is not the paper's (issue 27, item 5): SISL's episode limit, a phase's own limit
-in the truncation warning, a module in the working directory, the env's real agent count in the record,
-learning_starts in env steps, a short run's final window."""
+"""Defaults that fit an env that is not the paper's (docs/design-choices.md, "Third-party environments"): SISL's
+episode limit, a phase's own limit in the truncation warning, a module in the working directory, the env's real agent
+count in the record, learning_starts in env steps, a short run's final window."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
-"""Tanh action heads (issue 27): every point of the box is reachable, the exploration noise has the configured σ
-and decays as configured, MATD3's target smoothing is clipped as TD3/MATD3 specify, APSN's distance is measured on
-tanh(z), the critic sees the env's actions, and every preset trains with them, eager and compiled."""
+"""Tanh action heads (docs/readings.md, "Continuous actions"): every point of the box is reachable, the exploration
+noise has the configured σ and decays as configured, MATD3's target smoothing is clipped as TD3/MATD3 specify, APSN's
+distance is measured on tanh(z), the critic sees the env's actions, and every preset trains with them, eager and
+compiled."""
 
 from __future__ import annotations
 

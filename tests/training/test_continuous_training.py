@@ -1,6 +1,6 @@
-"""Training on continuous-action envs through the trainer (issue 27): a Box env's tanh actor acts in the env's
-units, which the buffer stores and the critic sees; the record shows the env's real agent count; a VMAS scenario
-trains, resumes and evaluates as a PettingZoo env does."""
+"""Training on continuous-action envs through the trainer (docs/readings.md, "Continuous actions"): a Box env's tanh
+actor acts in the env's units, which the buffer stores and the critic sees; the record shows the env's real agent
+count; a VMAS scenario trains, resumes and evaluates as a PettingZoo env does."""
 
 from __future__ import annotations
 

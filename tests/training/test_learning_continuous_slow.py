@@ -1,7 +1,8 @@
-"""Slow learning checks of issue 27 (deselected by default; ``pytest -m slow``): through the CLI, a
-continuous-control PettingZoo env (mpe2 simple_spread with ``continuous_actions=True``, ``Box(0, 1, (5,))``) and a
-VMAS scenario (``vmas:simple_spread``, ``Box(-1, 1, (2,))``) each learn clearly better than uniformly random actions:
-every run's greedy return beats the random policy's mean by more than 2.5 (mpe2) or 15 (VMAS).
+"""Slow learning checks of continuous actions and VMAS worlds (docs/design-choices.md; deselected by default;
+``pytest -m slow``): through the CLI, a continuous-control PettingZoo env (mpe2 simple_spread with
+``continuous_actions=True``, ``Box(0, 1, (5,))``) and a VMAS scenario (``vmas:simple_spread``, ``Box(-1, 1, (2,))``)
+each learn clearly better than uniformly random actions: every run's greedy return beats the random policy's mean by
+more than 2.5 (mpe2) or 15 (VMAS).
 
 Measured with these commands on a busy 2-core machine (2026-12-18, twice, the same greedy returns): mpe2
 continuous, 2 runs x 1,500 episodes, 80 s: greedy -20.1 (runs -20.0, -20.2) against random -26.2; VMAS
