@@ -8,12 +8,20 @@ docs/readings.md, "Responses to a change", gives what each response does and why
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, get_args
 
-__all__ = ["AdaptConfig", "Reset", "ReplayResponse", "Trigger", "ADAPT_PER_RUN_FIELDS", "per_run_values"]
+__all__ = [
+    "AdaptConfig",
+    "DetectConfig",
+    "Reset",
+    "ReplayResponse",
+    "Trigger",
+    "ADAPT_PER_RUN_FIELDS",
+    "per_run_values",
+]
 
-Trigger = Literal["none", "oracle"]
+Trigger = Literal["none", "oracle", "detector"]
 Reset = Literal["none", "all", "actor", "critic"]
 ReplayResponse = Literal["keep", "empty"]
 
@@ -31,6 +39,40 @@ def per_run_values(value: object, runs: int, name: str) -> tuple:
 
 
 @dataclass(frozen=True)
+class DetectConfig:
+    """The change detector of ``adapt.trigger=detector`` (:mod:`macph.adapt.detect`; docs/readings.md, "The
+    change detector", where the threshold's calibration on stationary training is written down)."""
+
+    kind: Literal["page_hinkley"] = "page_hinkley"
+    """page_hinkley: a one-sided Page–Hinkley test for a drop of the mean team return."""
+    block: int = 10
+    """Episodes per mean the test reads."""
+    calibrate_from: int = 2_000
+    """Episodes after a run's (re)start before its calibration window begins (early learning is left out)."""
+    arm_at: int = 5_000
+    """Episodes after a run's (re)start at which its σ is measured (from the window's block means) and the test
+    is armed; no alarm before."""
+    drift: float = 0.5
+    """δ, in σ: the per-block allowance that keeps slow noise from accumulating."""
+    threshold: float = 9.0
+    """λ, in σ: the excursion M − m that raises an alarm (calibrated on stationary training: docs/readings.md)."""
+
+    def __post_init__(self) -> None:
+        for name in ("block", "calibrate_from", "arm_at"):
+            if getattr(self, name) < 0 or (name == "block" and self.block < 1):
+                raise ValueError(f"adapt.detect.{name} must be > 0, got {getattr(self, name)}")
+        if (self.arm_at - self.calibrate_from) < 3 * self.block:
+            raise ValueError(
+                f"adapt.detect: the calibration window (arm_at - calibrate_from = {self.arm_at - self.calibrate_from} "
+                f"episodes) must hold at least 3 blocks of {self.block}"
+            )
+        if self.calibrate_from % self.block or self.arm_at % self.block:
+            raise ValueError("adapt.detect: calibrate_from and arm_at must be multiples of block")
+        if not (self.drift >= 0 and self.threshold > 0):
+            raise ValueError(f"adapt.detect: drift must be >= 0 and threshold > 0, got {self.drift}, {self.threshold}")
+
+
+@dataclass(frozen=True)
 class AdaptConfig:
     """Responses to a change of the world, and what triggers them (docs/readings.md, "Responses to a change").
 
@@ -38,8 +80,11 @@ class AdaptConfig:
     before these responses existed."""
 
     trigger: Trigger = "none"
-    """What calls the responses: none (never), or oracle (the schedule's own change points, told to the
-    learner at the first episode of each new phase: the upper bound of any change detector)."""
+    """What calls the responses: none (never), oracle (the schedule's own change points, told to the learner at
+    the first episode of each new phase: the upper bound of any change detector), or detector (a run's own alarm,
+    ``adapt.detect``, at the episode after it: nobody tells the learner anything)."""
+    detect: DetectConfig = field(default_factory=DetectConfig)
+    """The change detector (read only with trigger=detector)."""
     reset: Reset | tuple[Reset, ...] = "none"
     """At a response: draw the networks anew (all = actors, critics and their targets; actor or critic = that
     network and its target only), with a fresh Adam for what is drawn anew (zero moments, its own step count
@@ -71,6 +116,11 @@ class AdaptConfig:
             for v in value if isinstance(value, (tuple, list)) else (value,):
                 if not isinstance(v, bool):
                     raise ValueError(f"adapt.{name} must be true or false (or one per run), got {v!r}")
+        if self.trigger == "detector" and any(self.library if isinstance(self.library, tuple) else (self.library,)):
+            raise ValueError(
+                "adapt.library with adapt.trigger=detector: a detector says that the world changed, not which world "
+                "it is, so no snapshot can be chosen yet; use trigger=oracle for the library's bound"
+            )
         for name in ("reset", "replay", "warmup", "explore", "library"):
             value = getattr(self, name)
             if isinstance(value, (tuple, list)) and not value:
