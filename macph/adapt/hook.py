@@ -1,5 +1,9 @@
 """The per-episode hook through which the Trainer applies the responses to a change (:mod:`macph.adapt`).
 
+With ``trigger = detector`` (:mod:`macph.adapt.detect`) no change point is read: each run's detector sees its
+team return after every episode (:meth:`AdaptHook.on_episode_end`) and a run that alarms responds, alone, at the
+start of the next episode (the library is refused: a detector does not say which world it is).
+
 One :class:`AdaptHook` per training, built by :func:`make_hook` only when ``TrainConfig.adapt`` can ever respond
 (``trigger != none``): otherwise the Trainer calls nothing here and trains bit for bit as before.
 
@@ -31,6 +35,7 @@ import numpy as np
 import torch
 
 from macph.adapt.config import AdaptConfig
+from macph.adapt.detect import make_detector
 
 __all__ = ["AdaptHook", "make_hook", "world_ids"]
 
@@ -65,16 +70,30 @@ class AdaptHook:
         self.need = np.zeros(R, dtype=np.int64)
         self.library: dict[int, dict[str, Any]] = {}
         self.transitions_per_step = cfg.envs_per_run
+        self.detector = make_detector(acfg.detect, R) if acfg.trigger == "detector" else None
+        self.pending = np.zeros(R, dtype=bool)
+        """Runs whose detector alarmed after the last episode: they respond at the start of the next."""
 
     # ------------------------------------------------------------------ the Trainer's calls
 
     def on_episode(self, episode: int, steps: int, events: list[dict[str, Any]]) -> None:
         """At the start of ``episode`` (``steps`` env steps so far): respond if a phase begins (oracle); each
         response is appended to ``events`` (``LoopState.adapt_events``, in ``meta.json``)."""
+        if self.detector is not None:
+            if self.pending.any():
+                runs, self.pending = self.pending, np.zeros(self.R, dtype=bool)
+                events.append(self.respond(episode, steps, -1, -1, runs))
+            return
         if episode not in self.change_points:
             return
         phase = self.change_points.index(episode) + 1
         events.append(self.respond(episode, steps, self.worlds[phase - 1], self.worlds[phase]))
+
+    def on_episode_end(self, episode: int, returns: np.ndarray) -> None:
+        """After ``episode``: its team returns ``[R]`` go to the detector (trigger=detector); the runs that alarm
+        respond at the next episode's start."""
+        if self.detector is not None:
+            self.pending |= self.detector.observe(returns)
 
     def skip(self, steps: int) -> np.ndarray | None:
         """Bool ``[R]``: the runs the update round at ``steps`` leaves as they are (still waiting for their data),
@@ -84,14 +103,18 @@ class AdaptHook:
 
     # ------------------------------------------------------------------ the responses
 
-    def respond(self, episode: int, steps: int, old_world: int, new_world: int) -> dict[str, Any]:
-        """Apply every run's responses now (module docstring); returns the event as ``meta.json`` records it."""
+    def respond(
+        self, episode: int, steps: int, old_world: int, new_world: int, runs: np.ndarray | None = None
+    ) -> dict[str, Any]:
+        """Apply the responses of the runs ``runs`` (bool ``[R]``; default every run) now (module docstring);
+        returns the event as ``meta.json`` records it (``world`` -1: a detector's alarm, the world unknown)."""
         pr, learner = self.per_run, self.learner
-        library = np.array(pr["library"], dtype=bool)
+        sel = np.ones(self.R, dtype=bool) if runs is None else np.asarray(runs, dtype=bool)
+        library = np.array(pr["library"], dtype=bool) & sel
         if library.any():
             self.library[old_world] = learner.save_runs()
         known = library & (new_world in self.library)
-        fresh = ~known
+        fresh = sel & ~known
         if known.any():
             learner.load_runs(self.library[new_world], torch.as_tensor(known))
         for parts, names in ((("actor", "critic"), ("all",)), (("actor",), ("actor",)), (("critic",), ("critic",))):
@@ -101,7 +124,7 @@ class AdaptHook:
         explore = fresh & np.array(pr["explore"], dtype=bool)
         if explore.any():
             learner.exploration.reset_scale(torch.as_tensor(explore).to(learner.device))
-        empty = np.array(pr["replay"]) == "empty"
+        empty = sel & (np.array(pr["replay"]) == "empty")
         if empty.any():
             self.buffer.forget(empty)
         warm = fresh & np.array(pr["warmup"], dtype=bool)
@@ -113,9 +136,10 @@ class AdaptHook:
         return {
             "episode": int(episode),
             "world": int(new_world),
+            "runs": [int(r) for r in np.flatnonzero(sel)],
             "restored": [int(r) for r in np.flatnonzero(known)],
             "reset": [pr["reset"][r] if fresh[r] else "none" for r in range(self.R)],
-            "replay": list(pr["replay"]),
+            "replay": [pr["replay"][r] if sel[r] else "keep" for r in range(self.R)],
             "explore": [bool(v) for v in explore],
             "warmup": [bool(v) for v in warm],
         }
@@ -123,7 +147,13 @@ class AdaptHook:
     # ------------------------------------------------------------------ checkpoints
 
     def state_dict(self) -> dict[str, Any]:
-        return {"steps_at": self.steps_at.copy(), "need": self.need.copy(), "library": self.library}
+        return {
+            "steps_at": self.steps_at.copy(),
+            "need": self.need.copy(),
+            "library": self.library,
+            "detector": None if self.detector is None else self.detector.state_dict(),
+            "pending": self.pending.copy(),
+        }
 
     def load_state_dict(self, sd: dict[str, Any] | None) -> None:
         if sd is None:  # a checkpoint written before the responses existed
@@ -131,6 +161,9 @@ class AdaptHook:
         self.steps_at = np.asarray(sd["steps_at"], dtype=np.int64).copy()
         self.need = np.asarray(sd["need"], dtype=np.int64).copy()
         self.library = {int(k): v for k, v in sd["library"].items()}
+        if self.detector is not None and sd.get("detector") is not None:
+            self.detector.load_state_dict(sd["detector"])
+        self.pending = np.asarray(sd.get("pending", np.zeros(self.R, dtype=bool)), dtype=bool).copy()
 
 
 def make_hook(cfg: Any, learner: Any, buffer: Any, log: Callable[[str], None]) -> AdaptHook | None:

@@ -254,6 +254,42 @@ def _oracle(scenario: str) -> Protocol:
     )
 
 
+DETECT_ARMS = {
+    "adapt.reset": ("none", "all"),
+    "adapt.replay": ("empty", "empty"),
+    "adapt.warmup": (False, True),
+    "adapt.explore": (False, True),
+}
+"""The detect-and-respond learner's two responses to its own alarm, trained as the runs of one job (docs/readings.md,
+"The detect-and-respond study"): *empty* (the replay emptied, networks kept) and *both* (and networks, Adam and σ
+drawn anew, warm-up restarted: a fresh learner)."""
+DETECT_EPISODES_STATIONARY = 60_000
+"""The stationary control's length in both scenarios (the false-alarm budget: none in 5 × 60,000 episodes)."""
+
+
+def detect_job(scenario: str, kind: str | None, preset: str = "macph") -> Job:
+    """``preset`` with ``adapt.trigger=detector`` and :data:`DETECT_ARMS`: on the suite's schedule for ``kind``, or
+    (``kind`` None) the stationary control, the paper's world for :data:`DETECT_EPISODES_STATIONARY` episodes."""
+    arms = {k: list(v) for k, v in DETECT_ARMS.items()}
+    if kind is None:
+        over = {"learner.compile": True, "adapt.trigger": "detector"}
+        name = f"{scenario}-stationary-{preset}-detect"
+        return Job(name, preset, scenario, DETECT_EPISODES_STATIONARY, over, grid=arms)
+    base = suite_job(scenario, kind, preset)
+    over = {**base.overrides, "adapt.trigger": "detector"}
+    return Job(f"{base.name}-detect", preset, base.scenario, base.episodes, over, base.change_points, arms)
+
+
+def _detect(scenario: str) -> Protocol:
+    jobs = tuple(detect_job(scenario, kind) for kind in STUDY_KINDS[scenario]) + (detect_job(scenario, None),)
+    return Protocol(
+        f"detect-{scenario}",
+        f"Adapting without being told: a detector's alarm and two responses, {scenario} (docs/readings.md)",
+        jobs,
+        SUITE_WINDOW,
+    )
+
+
 def _suite(scenario: str, best: str | None = None) -> Protocol:
     jobs = tuple(suite_job(scenario, kind, p) for kind in STUDY_KINDS[scenario] for p in SUITE_PRESETS)
     jobs += tuple(
@@ -305,6 +341,8 @@ PROTOCOLS: dict[str, Protocol] = {
     "suite-communication": _suite("communication", BEST_MECHANISM),
     "oracle-navigation": _oracle("navigation"),
     "oracle-communication": _oracle("communication"),
+    "detect-navigation": _detect("navigation"),
+    "detect-communication": _detect("communication"),
 }
 """Every reproducible target by name."""
 

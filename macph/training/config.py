@@ -387,7 +387,7 @@ class TrainConfig:
 
     def _check_adapt(self) -> None:
         """``adapt.trigger=oracle`` needs change points to be told."""
-        if self.adapt.trigger == "oracle" and not self.resolved_change_points:
+        if self.adapt.trigger == "oracle" and not self.resolved_change_points:  # a detector needs none
             raise ConfigError(
                 "adapt.trigger=oracle responds at the schedule's change points, and this training has none "
                 "(a -ns scenario, or env with env_phases / env_change, gives them)"

@@ -388,6 +388,8 @@ class Trainer:
                 timer["update"] += t1 - t4
         self.returns[:, ep], self.agent_returns[:, ep] = ep_ret, agent_ret
         self.returns[list(self.failed), ep] = self.agent_returns[list(self.failed), ep] = np.nan
+        if self.adapt is not None:  # a detector reads the episode's returns
+            self.adapt.on_episode_end(ep, self.returns[:, ep])
 
     def _after_episode(self, bar) -> None:  # noqa: ANN001 - a tqdm bar or None
         """Count the episode; evaluate, checkpoint and show progress at their cadences."""
