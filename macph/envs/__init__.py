@@ -5,6 +5,7 @@ from .core import CONVENTIONS, BatchedWorld, CounterRNG, PhysicsConfig
 from .scenarios import Communication, Navigation
 from .schedule import Phase, Schedule, paper_schedule
 from .vec_env import SCENARIO_NAMES, VecEnv, WorldState, make_vec_env, original_view
+from .vmas_env import is_vmas  # noqa: F401 - imported for its registration with envs.external (vmas: references)
 
 __all__ = [
     "CONVENTIONS",

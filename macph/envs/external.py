@@ -57,6 +57,7 @@ __all__ = [
     "env_reference",
     "load_env_factory",
     "make_external",
+    "register_batched",
     "probe",
     "random_returns",
     "seed_for",
@@ -196,12 +197,30 @@ def episode_limit(env: Any) -> int | None:
     return None
 
 
+_BATCHED: dict[str, tuple[Callable[..., Any], Callable[..., Any]]] = {}
+"""Third-party simulators that batch their own worlds, by the prefix of their reference (``vmas:``): their probe
+(``probe(ref, env_kwargs) -> (episode limit, agents)``) and their vectorised env class. They register themselves
+(:func:`register_batched`; :mod:`macph.envs.vmas_env` on import, which ``macph.envs`` does), so this module imports
+none of them."""
+
+
+def register_batched(prefix: str, probe: Callable[..., Any], factory: Callable[..., Any]) -> None:
+    """Route references starting with ``prefix`` to ``probe`` and ``factory`` (an ExternalVecEnv subclass)."""
+    _BATCHED[prefix] = (probe, factory)
+
+
+def _batched(ref: Any) -> tuple[Callable[..., Any], Callable[..., Any]] | None:
+    if not isinstance(ref, str):
+        return None
+    name = ref.strip()
+    return next((v for prefix, v in _BATCHED.items() if name.startswith(prefix)), None)
+
+
 def probe(ref: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[int | None, list[str]]:
     """Build ``ref`` once: its own episode limit (:func:`episode_limit`, or VMAS's ``max_steps``) and its agents."""
-    from macph.envs.vmas_env import is_vmas, vmas_probe
-
-    if is_vmas(ref):
-        return vmas_probe(ref, dict(env_kwargs or {}))
+    batched = _batched(ref)
+    if batched is not None:
+        return batched[0](ref, dict(env_kwargs or {}))
     env = _build(ref, load_env_factory(ref), dict(env_kwargs or {}))
     try:
         return episode_limit(env), [str(a) for a in env.possible_agents]
@@ -376,10 +395,9 @@ def _callable_name(f: Any) -> str:
 def make_external(env: str | Callable[..., Any], num_worlds: int, seed: int, **kwargs: Any) -> ExternalVecEnv:
     """The batched worlds of a third-party ``env``: a :class:`~macph.envs.vmas_env.VmasVecEnv` (one batched VMAS
     simulation) for ``vmas:<scenario>``, else an :class:`ExternalVecEnv` of PettingZoo copies; ``kwargs`` as theirs."""
-    from macph.envs.vmas_env import VmasVecEnv, is_vmas
-
-    if is_vmas(env):
-        return VmasVecEnv(env, num_worlds, seed, **kwargs)  # type: ignore[arg-type]
+    batched = _batched(env)
+    if batched is not None:
+        return batched[1](env, num_worlds, seed, **kwargs)
     return ExternalVecEnv(env, num_worlds, seed, **kwargs)
 
 

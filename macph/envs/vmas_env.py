@@ -39,7 +39,16 @@ import numpy as np
 import torch
 
 from ..configs import ConfigError
-from .external import AgentSpace, ExternalVecEnv, _agent_space, check_sizes, describe_spaces, seed_for, spec_of
+from .external import (
+    AgentSpace,
+    ExternalVecEnv,
+    _agent_space,
+    check_sizes,
+    describe_spaces,
+    register_batched,
+    seed_for,
+    spec_of,
+)
 
 __all__ = ["VMAS_PREFIX", "VmasVecEnv", "is_vmas", "to_gymnasium", "vmas_probe", "vmas_scenario"]
 
@@ -330,3 +339,6 @@ class VmasVecEnv(ExternalVecEnv):
 
     def close(self) -> None:
         """Nothing to close (VMAS holds tensors only)."""
+
+
+register_batched(VMAS_PREFIX, vmas_probe, VmasVecEnv)
