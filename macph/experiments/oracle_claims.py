@@ -197,25 +197,47 @@ def oracle_section(root: str | Path) -> list[str]:
                             f"| {name} | {words[0]} | {words[1]} | {_v(_iv(levels[name]))} | {_v(_iv(_auc(arms[name])), 2)} |"
                         )
                 lines.append(f"| fresh MADDPG in the changed world | new | new | {_v(_iv(f_level))} | - |")
+                gap = sh["gap"]
+                lines += ["", f"- gap (fresh − warm): {_v(gap)} ({_shown(gap)})"]
+                if gap is not None and (gap.low > 0 or gap.high < 0):
+                    lines += [
+                        f"- the replay's share: {_v(sh.get('replay'), 0, pct=True)} ({_shown(sh.get('replay'))})",
+                        f"- the networks' share: {_v(sh.get('networks'), 0, pct=True)} ({_shown(sh.get('networks'))})",
+                    ]
+                else:  # no gap to split: each arm against the warm learner instead
+                    diffs = {n: bootstrap([levels[n], w_level], lambda a, b: a - b) for n in levels}
+                    lines.append(
+                        "- no gap shown, so no share to split; each arm against the warm learner: "
+                        + ", ".join(f"{n} {_v(d)} ({_shown(d)})" for n, d in diffs.items())
+                    )
                 lines += [
-                    "",
-                    f"- gap (fresh − warm): {_v(sh['gap'])}",
-                    f"- the replay's share: {_v(sh.get('replay'), 0, pct=True)} ({_shown(sh.get('replay'))})",
-                    f"- the networks' share: {_v(sh.get('networks'), 0, pct=True)} ({_shown(sh.get('networks'))})",
-                    f"- interaction (both − empty − reset + warm): {_v(sh.get('interaction'))} ({_shown(sh.get('interaction'))})",
+                    f"- interaction (both − empty − reset + warm): {_v(sh.get('interaction'))} "
+                    f"({_shown(sh.get('interaction'))})",
                     f"- left with both (fresh − both): {_v(sh.get('left'))} ({_shown(sh.get('left'))})",
                 ]
                 # the return to the paper's world: each arm restores its first-world snapshot (the library's bound)
                 pre = ", ".join(
                     f"{name} {_return_text(return_times(_finite(a), first, second))}" for name, a in arms.items()
                 )
+                home = ", ".join(f"{name} {_home(a)}" for name, a in arms.items())
                 lines += [
-                    f"- the return to the paper's world, regaining the run's own first-phase level (10-episode mean) "
-                    f"after the first world's snapshot is restored: {pre}; the warm learner (no library): "
-                    f"{_return_text(return_times(_finite(warm), first, second))}",
+                    f"- the return to the paper's world, each arm restoring its first-world snapshot (the library's "
+                    f"bound): a 10-episode mean at the run's own first-phase level (pre-registered; noisy: a 10-episode "
+                    f"mean crosses a 1,000-episode mean by chance, so read it with the next line) {pre}; the warm "
+                    f"learner (no library) {_return_text(return_times(_finite(warm), first, second))}",
+                    f"- the same return by the study's rule (the 500-episode moving average regains the stage-1 level, "
+                    f'the table\'s "recovered, change 2, to the stage-1 level"): {home}; the warm learner {_home(warm)}',
                     "",
                 ]
     return lines
+
+
+def _home(rec: RunRecord) -> str:
+    """The study's change-2 recovery to the stage-1 level (fraction recovered, Kaplan–Meier median)."""
+    m = record_adaptation(rec)
+    if m is None or len(m.changes) < 2 or m.changes[1].recovery_home is None:
+        return "-"
+    return m.changes[1].recovery_home.text()
 
 
 def _auc(rec: RunRecord) -> np.ndarray:

@@ -22,39 +22,24 @@ import time
 import weakref
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import torch
 
-from macph.adapt import make_hook
-from macph.buffers import make_buffer
-from macph.configs import ConfigError
-from macph.envs import make_vec_env
-from macph.envs.external import make_external
-from macph.envs.schedule import Schedule, paper_schedule
-from macph.learner import Learner
-from macph.learner.actions import head_kinds
-from macph.learner.learner import action_mask
 from macph.provenance import environment
 from macph.rundir import (  # noqa: E402 - the run-directory format, one owner
     DONE,
     DONE_WITH_FAILED_RUNS,
-    FAILED,
-    INTERRUPTED,
     PAUSED,
     RUNNING,
-    SUMMARY,
-    read_status,
 )
 from macph.training.config import (
     TrainConfig,
-    replace,
 )
+from macph.training.ending import end_stopped, finish, recorded, restore_into
 from macph.training.evaluation import evaluation_point, greedy_returns
 from macph.training.health import RunFailures
 from macph.training.logger import RunLogger
-from macph.training.memory import check_memory, check_threads, logical_cores
+from macph.training.parts import build_parts, make_env, resolve_device  # noqa: F401 - make_env, resolve_device: re-exported
 from macph.training.run_dir import (  # noqa: F401 - SEED_DERIVATION: re-exported
     SEED_DERIVATION,
     RunDirectory,
@@ -64,76 +49,14 @@ from macph.training.run_dir import (  # noqa: F401 - SEED_DERIVATION: re-exporte
 from macph.training.state import (
     LoopState,
     StopNow,
-    missing_buffers_note,
     payload,
     progress,
-    restore,
-    signal_name,
     stopped_again_message,
 )
 from macph.training.summary import write_summary
 
 TIMED_PHASES = ("world", "acting", "buffer_add", "update", "logging")
 """Wall-clock split of the loop kept in ``Trainer.timer`` (seconds; update includes sampling and priorities)."""
-
-
-def make_env(cfg: TrainConfig, num_worlds: int | None = None, seed: int | None = None, **external: Any):
-    """The batched world for ``cfg`` (one world per run unless ``num_worlds`` says otherwise): a
-    :class:`~macph.envs.vec_env.VecEnv`, or with ``cfg.env`` an :class:`~macph.envs.external.ExternalVecEnv`
-    (``external``: its ``render_mode``, ``render_world``, ``log``)."""
-    num_worlds = cfg.runs * cfg.envs_per_run if num_worlds is None else num_worlds
-    seed = cfg.seed if seed is None else seed
-    if cfg.env is not None:  # vmas:<scenario>: one batched VMAS simulation; else PettingZoo copies
-        return make_external(
-            cfg.env,
-            num_worlds=num_worlds,
-            seed=seed,
-            episode_length=cfg.episode_length,
-            env_kwargs=cfg.env_kwargs,
-            reward=cfg.reward,
-            phases=cfg.env_phases,  # a non-stationary env: kwargs per phase, or env_change, at change_points
-            change_points=cfg.resolved_change_points,
-            env_change=cfg.env_change,
-            **external,
-        )
-    kwargs: dict[str, Any] = {}
-    if cfg.base_scenario == "navigation":
-        kwargs["n_agents"] = cfg.n_agents
-    if cfg.non_stationary:
-        # cfg.phases, or the paper's phases (none, two obstacles, none); more change points keep alternating
-        kwargs["schedule"] = Schedule(
-            cfg.resolved_change_points, cfg.resolved_phases, paper_schedule(cfg.scenario).seed
-        )
-    return make_vec_env(
-        cfg.scenario,
-        num_worlds=num_worlds,
-        seed=seed,
-        convention=cfg.convention,
-        episode_length=cfg.episode_length,
-        **kwargs,
-    )
-
-
-def resolve_device(name: str, readonly: bool, log: Callable[[str], None]) -> torch.device:
-    """``TrainConfig.device`` on this machine: refused when it is missing here, except for a restore only
-    (eval, render of a run trained elsewhere), which falls back to the CPU with a note."""
-    device = torch.device(name)
-    missing = (device.type == "cuda" and not torch.cuda.is_available()) or (
-        device.type == "mps" and not torch.backends.mps.is_available()
-    )
-    if missing and readonly:
-        log(f"note: the run was trained on {name}, which this machine lacks; evaluating on the cpu")
-        return torch.device("cpu")
-    if missing:
-        raise ConfigError(f"device {name} is not available on this machine (torch {torch.__version__}); use device=cpu")
-    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
-        raise ConfigError(f"device {name}: this machine has {torch.cuda.device_count()} CUDA device(s)")
-    return device
-
-
-def recorded(trainer: Trainer) -> tuple[np.ndarray, np.ndarray]:
-    """A trainer's records so far: team returns ``[R, episodes_done]``, per-agent returns ``[R, episodes_done, N]``."""
-    return trainer.returns[:, : trainer.state.episode], trainer.agent_returns[:, : trainer.state.episode]
 
 
 def agent_names_of(trainer: Trainer) -> list[str]:
@@ -172,36 +95,9 @@ class Trainer:
     ) -> None:
         self.out, self.readonly, self.progress = Path(out_dir), readonly, progress
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
-        if cfg.non_stationary and cfg.change_points is None:
-            cfg = replace(cfg, change_points=cfg.resolved_change_points)
-        self.cfg = cfg
-        # a third-party env is built (its spaces checked) first: its sizes are only known from it; then
-        # refuse what cannot fit or run here, before anything is created
-        external = make_env(cfg, log=self.log) if cfg.env is not None else None
-        if external is not None:  # padded actions and a shared actor: refused here, not in the learner
-            action_mask(external.spec, cfg.runs, cfg.learner.agent_groups(external.spec.n_agents))
-            try:  # learner.action against the env's spaces (tanh for a Discrete agent): a user's error, said now
-                head_kinds(cfg.learner.action, external.spec)
-            except ValueError as exc:
-                raise ConfigError(str(exc)) from None
-            if cfg.n_agents != external.spec.n_agents:  # the record shows the env's real agent count
-                cfg = self.cfg = replace(cfg, n_agents=external.spec.n_agents)
-        check_memory(cfg, None if external is None else external.spec)
-        if not readonly:  # a restore only (eval, render) of a run trained on a bigger machine uses what is here
-            check_threads(cfg)
-        device = resolve_device(cfg.device, readonly, self.log)
-        torch.set_num_threads(min(cfg.threads, logical_cores()))
-        # the world, learner and buffer next, still before the directory is touched: what they refuse (a
-        # phase the scenario cannot have, a learner option) leaves nothing behind
-        self.env = make_env(cfg) if external is None else external
-        self.spec = spec = self.env.spec
-        self.learner = Learner(cfg.learner, spec, cfg.runs, seed=cfg.seed, device=device)
-        groups = cfg.learner.agent_groups(spec.n_agents)
-        self.buffer = make_buffer(
-            cfg.learner.replay, cfg.runs, spec.n_agents, spec.obs_dim, spec.act_dim, seed=cfg.seed, groups=groups
-        )
-        self.adapt = make_hook(cfg, self.learner, self.buffer, self.log)
-        """The responses to a change (``cfg.adapt``), or None when it never responds."""
+        # what the parts refuse (a phase the scenario cannot have, a learner option) leaves nothing behind
+        cfg, self.env, self.learner, self.buffer, self.adapt = build_parts(cfg, self.log, readonly)
+        self.cfg, self.spec = cfg, self.env.spec
         self.dir = RunDirectory(self.out, cfg, self.log, lock, readonly)
         try:  # a training that cannot start gives its lock back at once (not when it is garbage)
             self._set_up(self.dir.claim(resume, overwrite))
@@ -216,12 +112,9 @@ class Trainer:
         self.returns = np.full((cfg.runs, cfg.episodes), np.nan, dtype=np.float32)
         self.agent_returns = np.full((cfg.runs, cfg.episodes, spec.n_agents), np.nan, dtype=np.float32)
         self.failures = RunFailures(cfg.runs, self.dir, _log_through(self))
-        self._stop: int | None = None
-        """The signal (SIGINT, SIGTERM) that asked the training to stop at the next episode boundary."""
-        self._stopped_cleanly = False
-        """The interrupted training's checkpoint is written and said so."""
-        self._stopping_now = False
-        """A second signal stops the training at once (a third changes nothing)."""
+        self._stop: int | None = None  # the signal (SIGINT, SIGTERM) that asked to stop at the next episode
+        self._stopped_cleanly = False  # the interrupted training's checkpoint is written and said so
+        self._stopping_now = False  # a second signal stops the training at once (a third changes nothing)
         self.logger = RunLogger(
             self.out, cfg.runs, spec.n_agents, cfg.eval_every, cfg.tensorboard, agent_names_of(self)
         )
@@ -256,22 +149,9 @@ class Trainer:
         self.dir.write_returns(*recorded(self))
         self._write_meta(RUNNING)
 
-    def _restore(self) -> None:
-        saved = self.dir.load()
-        got = restore(saved, self.learner, self.buffer, self.env)
-        self.state, self.env = got.loop, got.env if got.env is not None else self.env
-        self.returns[:, : got.returns.shape[1]] = got.returns
-        per_agent = saved.get("agent_returns", self.agent_returns[:, :0])  # older checkpoints lack it: NaN
-        self.agent_returns[:, : per_agent.shape[1]] = per_agent
-        self.failures.failed, self.logger.pending = got.failed, got.pending
-        if self.adapt is not None:
-            self.adapt.load_state_dict(saved.get("adapt"))
-        if not self.readonly:  # the evaluation log after the checkpoint is rebuilt from the restored returns
-            self.logger.rewrite(self.returns, self.state.episode, self.agent_returns)
-        left = self.state.episode < self.cfg.episodes  # a finished run resumed trains nothing: not inexact
-        if not got.buffers and self.state.steps > 0 and not self.readonly and left:
-            self.log(missing_buffers_note(self.cfg))
-            self.state.inexact_resumes.append(self.state.episode)
+    _restore = restore_into  # the records meet the checkpoint (macph.training.ending)
+    finish = finish
+    _stopped = end_stopped
 
     def _request_stop(self, signum: int) -> None:
         """A stop signal (Ctrl-C, SIGTERM): stop at the next episode boundary; a second one stops at once (one
@@ -319,21 +199,6 @@ class Trainer:
         returns, per_agent = recorded(self)
         write_summary(self.out, cfg, returns, self.timer, self.failed, per_agent, agent_names_of(self))
         return DONE  # curve.png is drawn by the callers above this layer (plots.draw_run_curve)
-
-    def finish(self) -> str:
-        """A restored training with nothing left to train: its records brought in step with its checkpoint where
-        a failed write left them behind (returns, meta.json, summary.md); returns its status."""
-        status = DONE if not self.failed else DONE_WITH_FAILED_RUNS
-        if (
-            recorded_episodes(self.out) != self.state.episode
-            or read_status(self.out) != status
-            or not (self.out / SUMMARY).exists()
-        ):
-            self.dir.write_returns(*recorded(self))
-            self._write_meta(status)
-            returns, per_agent = recorded(self)
-            write_summary(self.out, self.cfg, returns, self.timer, self.failed, per_agent, agent_names_of(self))
-        return DONE
 
     def _episode(self) -> None:
         """One episode of every run in lockstep: act, step, store, and update every ``update_every`` steps."""
@@ -404,25 +269,6 @@ class Trainer:
         if bar is not None:
             bar.update(1)
         self.timer["logging"] += time.perf_counter() - t5
-
-    def _stopped(self) -> str:
-        """End a training that Ctrl-C interrupted (a checkpoint) or whose every run failed (none)."""
-        if self.failures.all_failed:  # a failure, not an interruption; the last checkpoint (if any) is kept
-            self.dir.write_returns(*recorded(self))
-            self._write_meta(FAILED)
-            self.log(
-                f"error: every run stopped on non-finite values (see {self.out / 'meta.json'}); nothing to continue"
-            )
-            return FAILED
-        self.checkpoint()
-        self._write_meta(INTERRUPTED)
-        by = f" ({signal_name(self._stop)})" if self._stop is not None else ""
-        self._stopped_cleanly = True
-        self.log(
-            f"interrupted{by} at episode {self.state.episode}; checkpoint written. Continue with: "
-            f"macph train --resume {self.out}"
-        )
-        return INTERRUPTED
 
     def greedy_returns(self, episodes: int, phase_episode: int | None = None) -> np.ndarray:
         """Mean team return per run of ``episodes`` greedy (noise-free) episodes, in the phase of

@@ -234,6 +234,17 @@ def _alarm(signum: int, frame: Any) -> None:
     raise _Budget
 
 
+def _budget_inside(exc: BaseException | None) -> bool:
+    """Whether the budget's alarm is in ``exc``'s chain (a lazy import it interrupted can raise its own error,
+    e.g. matplotlib's docstring table a KeyError, on a loaded machine)."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, _Budget):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
 def _snapshot(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): (p.read_bytes() if p.is_file() else b"<dir>") for p in root.rglob("*")}
 
@@ -259,6 +270,8 @@ def _cli(case: Case, route: str, tmp: Path, train: bool) -> None:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+    if result is not None and _budget_inside(result.exception):
+        result = None  # the alarm landed inside a library that turned it into its own error: it was training
     if result is not None and result.exit_code == 2:
         lines = [line for line in result.output.splitlines() if line.strip()]
         assert len(lines) == 1 and lines[0].startswith("error:"), (case, route, result.output)
@@ -290,6 +303,17 @@ def _check(case: Case, tmp: Path, both_routes: bool, train: bool) -> str:
 
 
 # --------------------------------------------------------------------------------------- the tests
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _imports_done(tmp_path_factory):
+    """One full training through the CLI before any case runs under the time budget: every module a training
+    imports lazily (torch's, matplotlib's, TensorBoard's) is then imported, so the budget's alarm never lands in
+    the middle of an import (which leaves a half-imported module behind for every later case)."""
+    tmp = tmp_path_factory.mktemp("warm")
+    base = _write_yaml(tmp / "base.yaml", {**BASE, "tensorboard": True})
+    result = CliRunner().invoke(app, ["train", "--no-progress", "--out", str(tmp / "run"), "--config", str(base)])
+    assert result.exit_code == 0, result.output
 
 
 def test_the_schema_covers_every_field_macph_fields_lists():
