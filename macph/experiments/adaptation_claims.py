@@ -19,6 +19,7 @@ import numpy as np
 from macph.experiments import paper
 from macph.experiments.adaptation import RecordAdaptation, record_adaptation
 from macph.experiments.compare import run_scores
+from macph.experiments.detect_claims import detect_section
 from macph.experiments.oracle_claims import oracle_section
 from macph.experiments.protocols import FRESH, MECHANISMS, PROTOCOLS, STUDY_KINDS, SUITE_WINDOW
 from macph.experiments.records import RunRecord, load_finished
@@ -358,6 +359,7 @@ def render_adaptation(root: str | Path) -> str:
     lines += ["", *_best_mechanism(cells), ""]
     lines += _fresh_section(cells, _cells(root, fresh=True))
     lines += oracle_section(root)
+    lines += detect_section(root)
     return "\n".join(lines)
 
 

@@ -68,7 +68,7 @@ def _records(root: Path, protocols: tuple[str, ...]) -> list[RunRecord]:
 
 
 def calibrate(root: Path, cfg: DetectConfig) -> dict[str, Any]:
-    rows = []
+    rows: list[dict[str, Any]] = []
     for rec in _records(root, STATIONARY):
         ret = np.asarray(rec.returns, dtype=np.float64)
         ex = excursions(ret, cfg)

@@ -39,3 +39,13 @@ def test_return_times_count_to_the_end_of_the_first_window_at_the_level():
     ret[2, second:] = -11.0  # never
     t = return_times(ret, first, second)
     assert t[0] == 10 and t[1] == 20 and np.isinf(t[2])
+
+
+def test_detection_delays_and_false_alarms_by_hand():
+    from macph.experiments.detect_claims import _delays
+
+    resp = [[5, 1010, 2030], [1000, 2000], []]  # run 0 alarmed once before the change (a false alarm)
+    false, d = _delays(resp, [1000, 2000])
+    assert false == 1
+    assert d == [[10, 0, None], [30, 0, None]]
+    assert _delays([[3], []], [])[0] == 1  # the stationary control: every response is a false alarm
