@@ -304,7 +304,14 @@ def render_adaptation(root: str | Path) -> str:
     ]
     for (scenario, kind), cs in cells.items():
         lines += [f"### {scenario}, `{kind}`", "", *_metrics_table(cs), ""]
-        lines += ["Against MADDPG (the primary metric, pre-registered):", "", *_verdict_table(cs, root), ""]
+        lines += [
+            "Against MADDPG (the primary metric, pre-registered; beside it the level over the changed phase's last 10 %, "
+            "the co-primary: a claim that rests on the AUC alone says so). Bootstrap CIs at 5 runs undercover (about "
+            "88 % for a nominal 95 %, simulated): a verdict whose Welch p is above 0.01 is weak evidence.",
+            "",
+            *_verdict_table(cs, root),
+            "",
+        ]
     lines += ["## The questions", ""]
     # Q1: MACPH against MADDPG
     lines += ["**Does MACPH adapt faster than MADDPG (the paper's thesis, on changes that matter)?**", ""]

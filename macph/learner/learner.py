@@ -21,7 +21,7 @@ One :meth:`Learner.update` (paper Algorithm 1, one iteration for every agent):
 5. exploration adaptation (APSN, Eqs. 13-14) on each agent's own observations in the batch, with the
    actor as it was before this update's actor step (its clean logits are shared with the actor loss);
 6. ``buffer.update_priorities(indices, |δ|)`` (Eq. 6; twin critics: max of the two |δ|);
-7. the adaptation mechanisms due after this update (issue 25, all off by default: ReDo, shrink-and-perturb,
+7. the adaptation mechanisms due after this update (docs/readings.md, "Adaptation mechanisms"; all off by default: ReDo, shrink-and-perturb,
    resets; :meth:`Learner._adapt`), in place, between updates. ERE changes step 1 (:meth:`Learner._sample`),
    the critic's LayerNorm the critic forward passes, weight decay the optimisers.
 
@@ -750,7 +750,7 @@ class Learner:
         stats.update(self._adapt(b))
         return stats
 
-    # ------------------------------------------------------------------ adaptation mechanisms (issue 25)
+    # ------------------------------------------------------------------ adaptation mechanisms (docs/readings.md, M1-M5)
 
     def _sample(self, buffer: SamplingBuffer, beta: float) -> Batch:
         """This update's batch: ``buffer.sample(B, beta)``, or with ERE (``cfg.ere``, read here only) a uniform
