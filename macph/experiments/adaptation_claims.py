@@ -306,8 +306,9 @@ def render_adaptation(root: str | Path) -> str:
         lines += [f"### {scenario}, `{kind}`", "", *_metrics_table(cs), ""]
         lines += [
             "Against MADDPG (the primary metric, pre-registered; beside it the level over the changed phase's last 10 %, "
-            "the co-primary: a claim that rests on the AUC alone says so). Bootstrap CIs at 5 runs undercover (about "
-            "88 % for a nominal 95 %, simulated): a verdict whose Welch p is above 0.01 is weak evidence.",
+            "the co-primary: a claim that rests on the AUC alone says so). Bootstrap CIs at 5 runs undercover: a nominal "
+            "95 % CI of a difference of two means covers about 88 % (`python bench/bootstrap_coverage.py`), so a "
+            "verdict whose Welch p is above 0.01 is weak evidence.",
             "",
             *_verdict_table(cs, root),
             "",

@@ -141,8 +141,9 @@ def oracle_section(root: str | Path) -> list[str]:
         "replay's share = (empty − warm) / gap; the networks' = (reset − warm) / gap; interaction = both − empty − "
         "reset + warm; left = fresh − both. 95 % CIs: percentile bootstrap of every arm's runs (4,000 resamples); "
         'a share is *shown* when its CI excludes 0. "Networks" means networks + Adam + σ (a reset renews all '
-        "three). Bootstrap CIs at 5 runs undercover (about 88 % for a nominal 95 %, simulated): read a bound near "
-        "0 as weak.",
+        "three). Bootstrap CIs at 5 runs undercover (a nominal 95 % covers about 88 % for a difference of two means, "
+        "84 % for one mean: `python bench/bootstrap_coverage.py`; the shares' ratios were not simulated): read a "
+        "bound near 0 as weak.",
         "",
     ]
     for scenario, kinds in STUDY_KINDS.items():
