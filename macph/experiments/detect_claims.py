@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from macph.experiments.oracle_claims import _auc, _finite, _home, _level, _shown, _v, bootstrap
-from macph.experiments.protocols import FRESH, PROTOCOLS, STUDY_KINDS, detect_job
+from macph.experiments.protocols import DETECT_PRESETS, FRESH, PROTOCOLS, STUDY_KINDS, detect_job
 from macph.experiments.records import RunRecord, load_finished, split_per_run
 from macph.metrics.adaptation import terminal_window
 
@@ -69,10 +69,11 @@ def detect_section(root: str | Path) -> list[str]:
     for scenario, kinds in STUDY_KINDS.items():
         proto = PROTOCOLS[f"detect-{scenario}"]
         suite = PROTOCOLS[f"suite-{scenario}"]
-        for kind in (*kinds, None):
-            job = detect_job(scenario, kind)
+        for preset, kind in ((p, k) for p in DETECT_PRESETS for k in (*kinds, None)):
+            job = detect_job(scenario, kind, preset)
             cmd = f"macph reproduce {proto.name} --only {job.name} --out {root} --runs 5 --seed 0"
-            lines += [f"### {scenario}, {'the stationary control' if kind is None else f'`{kind}`'}", ""]
+            where = "the stationary control" if kind is None else f"`{kind}`"
+            lines += [f"### {scenario}, {where}, {preset.upper()} + detector", ""]
             rec = load_finished(root / proto.name / job.name)
             if rec is None:
                 lines += [f"not run yet: `{cmd}`", ""]

@@ -280,8 +280,12 @@ def detect_job(scenario: str, kind: str | None, preset: str = "macph") -> Job:
     return Job(f"{base.name}-detect", preset, base.scenario, base.episodes, over, base.change_points, arms)
 
 
+DETECT_PRESETS = ("macph", "maddpg")
+"""Who the detect-and-respond study trains: MACPH first, then MADDPG (docs/readings.md)."""
+
+
 def _detect(scenario: str) -> Protocol:
-    jobs = tuple(detect_job(scenario, kind) for kind in STUDY_KINDS[scenario]) + (detect_job(scenario, None),)
+    jobs = tuple(detect_job(scenario, kind, p) for p in DETECT_PRESETS for kind in (*STUDY_KINDS[scenario], None))
     return Protocol(
         f"detect-{scenario}",
         f"Adapting without being told: a detector's alarm and two responses, {scenario} (docs/readings.md)",
