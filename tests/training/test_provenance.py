@@ -44,6 +44,9 @@ def _paused(tmp_path: Path, tiny: dict) -> Path:
 
 
 def test_meta_and_checkpoint_record_the_commit_of_this_checkout(tmp_path, tiny) -> None:
+    from macph.provenance import code_revision
+
+    code_revision.cache_clear()  # read once per process: a commit made since this process began is not in it
     head = _head()
     out = _paused(tmp_path, tiny)
     code = json.loads((out / "meta.json").read_text())["environment"]["code"]
