@@ -48,10 +48,24 @@ def test_blocks_average_episodes():
 
 
 def test_the_detector_trigger_responds_for_the_alarmed_run_only(tmp_path):
-    tiny = {"learner.batch_size": 32, "learner.replay.capacity": 2000, "learner.replay.recent": 8,
-            "learner.hidden": 16, "learning_starts": 64, "update_every": 10, "tensorboard": False}
-    over = {**tiny, "runs": 2, "episodes": 30, "adapt.trigger": "detector", "adapt.replay": "empty",
-            "adapt.reset": "all", "adapt.warmup": True}
+    tiny = {
+        "learner.batch_size": 32,
+        "learner.replay.capacity": 2000,
+        "learner.replay.recent": 8,
+        "learner.hidden": 16,
+        "learning_starts": 64,
+        "update_every": 10,
+        "tensorboard": False,
+    }
+    over = {
+        **tiny,
+        "runs": 2,
+        "episodes": 30,
+        "adapt.trigger": "detector",
+        "adapt.replay": "empty",
+        "adapt.reset": "all",
+        "adapt.warmup": True,
+    }
     cfg = build_config("maddpg", "navigation", overrides=over)  # no change points: a detector needs none
     tr = Trainer(cfg, tmp_path / "r", progress=False)
     assert tr.train(until=10) == "paused"
