@@ -47,16 +47,7 @@ def test_blocks_average_episodes():
     assert alarms(x, cfg) == [[11]]
 
 
-def test_the_detector_trigger_responds_for_the_alarmed_run_only(tmp_path):
-    tiny = {
-        "learner.batch_size": 32,
-        "learner.replay.capacity": 2000,
-        "learner.replay.recent": 8,
-        "learner.hidden": 16,
-        "learning_starts": 64,
-        "update_every": 10,
-        "tensorboard": False,
-    }
+def test_the_detector_trigger_responds_for_the_alarmed_run_only(tmp_path, tiny):
     over = {
         **tiny,
         "runs": 2,
